@@ -1,0 +1,47 @@
+// Inside of TissueMap: the CGAL map plus the flat arrays its attributes index.
+#pragma once
+
+#include <vector>
+
+#include "gmap_types.h"
+#include "incise/engine/tissue_map.h"
+
+namespace incise::engine {
+
+struct TissueMap::Impl {
+  gm::LCC lcc;
+  /// Marks the darts that start an edge in their polygon's counter-clockwise order (seen from
+  /// outside their cell); walking alpha0 then alpha1 from such a dart goes around the face.
+  gm::LCC::size_type forwardMark = 0;
+  /// Marks the darts of faces that a cut dissociated.
+  gm::LCC::size_type cutMark = 0;
+  /// Marks, in a face of more than three vertices, the forward dart to fan triangles from.
+  gm::LCC::size_type apexMark = 0;
+
+  std::vector<Material> materials;
+  double cellSize = 1.0; ///< mean lattice edge length, mm
+
+  // Particles (vertex orbits).
+  std::vector<Eigen::Vector3d> rest;
+  std::vector<double> mass;
+  std::vector<gm::VertexAttr> vertexAttr;
+  // Edges (edge orbits).
+  std::vector<double> edgeStiffness;
+  std::vector<gm::EdgeAttr> edgeAttr;
+  // Cells (volumes).
+  std::vector<double> cellVolume;
+  std::vector<std::uint8_t> cellTissue;
+  std::vector<gm::VolumeAttr> cellAttr;
+
+  Impl() {
+    forwardMark = lcc.get_new_mark();
+    cutMark = lcc.get_new_mark();
+    apexMark = lcc.get_new_mark();
+  }
+
+  std::uint32_t particleOf(gm::Dart d) const { return lcc.attribute<0>(d)->info(); }
+  std::uint32_t cellOf(gm::Dart d) const { return lcc.attribute<3>(d)->info(); }
+  std::uint32_t edgeOf(gm::Dart d) const { return lcc.attribute<1>(d)->info(); }
+};
+
+} // namespace incise::engine

@@ -1,0 +1,30 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Real volumes beside the checkout (../shared/data); tests labelled "realdata" read them.
+set(INCISE_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Real test volumes")
+
+# Adds one GoogleTest executable and registers its tests with CTest.
+#   incise_add_test(NAME name SOURCES a.cpp b.cpp LIBS libs... [LABELS l...])
+function(incise_add_test)
+  cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${T_NAME} ${T_SOURCES})
+  target_link_libraries(${T_NAME} PRIVATE ${T_LIBS} GTest::gtest_main)
+  target_compile_definitions(${T_NAME} PRIVATE
+    INCISE_SHARED_DATA="${INCISE_SHARED_DATA}"
+    INCISE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    INCISE_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  incise_warnings(${T_NAME})
+  set(labels unit ${T_LABELS})
+  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
+endfunction()
+
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/tmp)
+foreach(module engine volumes render scenarios app)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
+if(INCISE_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()
