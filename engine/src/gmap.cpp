@@ -163,6 +163,7 @@ private:
     m_.rest.push_back(w);
     m_.mass.push_back(0.0);
     m_.vertexAttr.push_back(h);
+    m_.particleAlive.push_back(1);
     return h;
   }
 
@@ -348,6 +349,7 @@ private:
     m_.cellVolume.push_back(volume);
     m_.cellTissue.push_back(tissue);
     m_.cellAttr.push_back(va);
+    m_.cellAlive.push_back(1);
 
     // Lumped mass: the cell's mass shared equally by its distinct vertices.
     std::array<bool, mc::kRefCount> seen{};
@@ -382,6 +384,7 @@ private:
         ea->info() = std::uint32_t(m_.edgeStiffness.size());
         m_.edgeStiffness.push_back(0.0);
         m_.edgeAttr.push_back(ea);
+        m_.edgeAlive.push_back(1);
       }
       for (const gm::Dart r : ring)
         lcc_.set_dart_attribute<1>(r, ea);
@@ -470,18 +473,10 @@ MapCounts TissueMap::counts() const {
   const Impl& m = *impl_;
   MapCounts c;
   c.darts = m.lcc.number_of_darts();
-  c.vertices = m.rest.size();
-  c.edges = m.edgeStiffness.size();
-  c.cells = m.cellVolume.size();
-  std::size_t forward = 0, boundaryForward = 0;
-  for (auto d = m.lcc.darts().begin(); d != m.lcc.darts().end(); ++d)
-    if (m.lcc.is_marked(d, m.forwardMark)) {
-      ++forward;
-      if (m.lcc.is_free<3>(d))
-        ++boundaryForward;
-    }
-  (void)forward;
-  // Count faces as polygons: a face of n edges has n forward darts per side.
+  c.vertices = std::size_t(std::count(m.particleAlive.begin(), m.particleAlive.end(), 1));
+  c.edges = std::size_t(std::count(m.edgeAlive.begin(), m.edgeAlive.end(), 1));
+  c.cells = std::size_t(std::count(m.cellAlive.begin(), m.cellAlive.end(), 1));
+  // Faces as polygons: each side of a face is one forward cycle; a sewn face has two sides.
   std::size_t faceSides = 0, boundaryFaces = 0;
   auto mark = m.lcc.get_new_mark();
   for (auto d = m.lcc.darts().begin(); d != m.lcc.darts().end(); ++d) {
@@ -492,10 +487,10 @@ MapCounts TissueMap::counts() const {
     if (m.lcc.is_free<3>(d))
       ++boundaryFaces;
   }
+  m.lcc.unmark_all(mark);
   m.lcc.free_mark(mark);
   c.boundaryFaces = boundaryFaces;
   c.faces = (faceSides + boundaryFaces) / 2;
-  (void)boundaryForward;
   return c;
 }
 
@@ -588,6 +583,10 @@ BodyDef TissueMap::body() const {
   }
   b.edges.resize(m.edgeAttr.size());
   for (std::size_t e = 0; e < m.edgeAttr.size(); ++e) {
+    if (!m.edgeAlive[e]) {
+      b.edges[e] = {0, 0};
+      continue;
+    }
     const auto d = m.edgeAttr[e]->dart();
     std::uint32_t a = m.lcc.attribute<0>(d)->info(), c = m.lcc.attribute<0>(m.lcc.alpha<0>(d))->info();
     b.edges[e] = {std::min(a, c), std::max(a, c)};
@@ -617,22 +616,27 @@ MapValidation TissueMap::validate() const {
   const std::size_t vertexOrbits = m.lcc.one_dart_per_cell<0>().size();
   const std::size_t edgeOrbits = m.lcc.one_dart_per_cell<1>().size();
   const std::size_t cellOrbits = m.lcc.one_dart_per_cell<3>().size();
-  v.orbitCountsMatch = vertexOrbits == m.rest.size() && edgeOrbits == m.edgeStiffness.size() &&
-                       cellOrbits == m.cellVolume.size() &&
-                       m.lcc.attributes<0>().size() == m.rest.size() &&
-                       m.lcc.attributes<1>().size() == m.edgeStiffness.size() &&
-                       m.lcc.attributes<3>().size() == m.cellVolume.size();
+  auto alive = [](const std::vector<std::uint8_t>& a) {
+    return std::size_t(std::count(a.begin(), a.end(), std::uint8_t(1)));
+  };
+  const std::size_t liveParticles = alive(m.particleAlive), liveEdges = alive(m.edgeAlive),
+                    liveCells = alive(m.cellAlive);
+  v.orbitCountsMatch = vertexOrbits == liveParticles && edgeOrbits == liveEdges &&
+                       cellOrbits == liveCells && m.lcc.attributes<0>().size() == liveParticles &&
+                       m.lcc.attributes<1>().size() == liveEdges &&
+                       m.lcc.attributes<3>().size() == liveCells;
   if (!v.orbitCountsMatch) {
     std::ostringstream s;
-    s << "orbit counts: vertices " << vertexOrbits << " vs " << m.rest.size() << ", edges "
-      << edgeOrbits << " vs " << m.edgeStiffness.size() << ", cells " << cellOrbits << " vs "
-      << m.cellVolume.size();
+    s << "orbit counts: vertices " << vertexOrbits << " vs " << liveParticles << ", edges "
+      << edgeOrbits << " vs " << liveEdges << ", cells " << cellOrbits << " vs " << liveCells;
     problem(s.str());
   }
 
   v.positiveVolumes = true;
   double expectedMass = 0;
   for (std::size_t c = 0; c < m.cellVolume.size(); ++c) {
+    if (!m.cellAlive[c])
+      continue;
     if (!(m.cellVolume[c] > 0)) {
       v.positiveVolumes = false;
       problem("cell " + std::to_string(c) + " has volume " + std::to_string(m.cellVolume[c]));

@@ -25,13 +25,16 @@ struct TissueMap::Impl {
   std::vector<Eigen::Vector3d> rest;
   std::vector<double> mass;
   std::vector<gm::VertexAttr> vertexAttr;
+  std::vector<std::uint8_t> particleAlive;
   // Edges (edge orbits).
   std::vector<double> edgeStiffness;
   std::vector<gm::EdgeAttr> edgeAttr;
+  std::vector<std::uint8_t> edgeAlive;
   // Cells (volumes).
   std::vector<double> cellVolume;
   std::vector<std::uint8_t> cellTissue;
   std::vector<gm::VolumeAttr> cellAttr;
+  std::vector<std::uint8_t> cellAlive; ///< 0 for cells removed by an excision
 
   Impl() {
     forwardMark = lcc.get_new_mark();

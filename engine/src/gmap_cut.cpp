@@ -1,0 +1,1024 @@
+// The cutter: face dissociation on the tissue map, with vertex, edge and face splits done by
+// explicit dart surgery so every embedding (marks, attributes, flat arrays) stays in step.
+// One of the few translation units that include CGAL.
+
+#include "incise/engine/cutter.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+#include <stdexcept>
+#include <unordered_map>
+
+#include <Eigen/Dense>
+
+#include "tissue_map_impl.h"
+
+namespace incise::engine {
+namespace {
+
+using gm::Dart;
+
+/// Bucket key of a point in a uniform grid of step @p step.
+std::int64_t bucketKey(int x, int y, int z) {
+  return (std::int64_t(x & 0x1fffff) << 42) | (std::int64_t(y & 0x1fffff) << 21) | std::int64_t(z & 0x1fffff);
+}
+
+/// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
+Eigen::Vector3d closestOnTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                                  const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0)
+    return a;
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3)
+    return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0)
+    return a + ab * (d1 / (d1 - d3));
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6)
+    return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0)
+    return a + ac * (d2 / (d2 - d6));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+  const double denom = 1.0 / (va + vb + vc);
+  return a + ab * (vb * denom) + ac * (vc * denom);
+}
+
+/// Segment p + t (q - p), t in [0, 1], against a triangle; returns t or a negative value.
+double segmentTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const SweptTriangle& tri) {
+  const Eigen::Vector3d d = q - p, e1 = tri[1] - tri[0], e2 = tri[2] - tri[0];
+  const Eigen::Vector3d h = d.cross(e2);
+  const double det = e1.dot(h);
+  if (std::abs(det) < 1e-14 * d.norm() * e1.norm() * e2.norm())
+    return -1;
+  const double inv = 1.0 / det;
+  const Eigen::Vector3d s = p - tri[0];
+  const double u = inv * s.dot(h);
+  if (u < -1e-9 || u > 1 + 1e-9)
+    return -1;
+  const Eigen::Vector3d qv = s.cross(e1);
+  const double v = inv * d.dot(qv);
+  if (v < -1e-9 || u + v > 1 + 1e-9)
+    return -1;
+  const double t = inv * e2.dot(qv);
+  return (t >= 0 && t <= 1) ? t : -1;
+}
+
+} // namespace
+
+struct Cutter::Impl {
+  TissueMap::Impl& m;
+  gm::LCC& lcc;
+  CutSettings settings;
+  double h = 1;       ///< cell size
+  double bucket = 2;  ///< grid step of both spatial indices
+
+  std::vector<SweptTriangle> swept;
+  std::vector<Eigen::Vector3d> sweptNormal; ///< unit normals, oriented consistently
+  std::unordered_map<std::int64_t, std::vector<std::uint32_t>> sweptGrid;
+  std::unordered_map<std::int64_t, std::vector<std::uint32_t>> cellGrid;
+  std::set<std::uint32_t> pending; ///< cells the front entered but did not cross
+
+  std::vector<std::uint8_t> onCut;       ///< per particle: created on a cut surface
+  std::vector<std::vector<std::uint32_t>> cellVertices; ///< cached distinct particles per cell
+
+  Impl(TissueMap::Impl& map, const CutSettings& s) : m(map), lcc(map.lcc), settings(s) {
+    h = m.cellSize;
+    bucket = 2 * h;
+    onCut.assign(m.rest.size(), 0);
+    cellVertices.resize(m.cellVolume.size());
+    for (std::uint32_t c = 0; c < m.cellVolume.size(); ++c) {
+      cellVertices[c] = verticesOfCell(c);
+      addCellToGrid(c);
+    }
+  }
+
+  // ---- traversal --------------------------------------------------------------------------
+
+  /// Darts reachable from @p d through the listed involutions.
+  template <int... Is>
+  std::vector<Dart> orbit(Dart d) const {
+    std::vector<Dart> out{d};
+    const auto mark = lcc.get_new_mark();
+    lcc.mark(d, mark);
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const Dart cur = out[i];
+      for (int a : {Is...}) {
+        if (lcc.is_free(cur, a))
+          continue;
+        const Dart n = lcc.alpha(cur, a);
+        if (!lcc.is_marked(n, mark)) {
+          lcc.mark(n, mark);
+          out.push_back(n);
+        }
+      }
+    }
+    for (Dart e : out)
+      lcc.unmark(e, mark);
+    lcc.free_mark(mark);
+    return out;
+  }
+
+  std::vector<Dart> cellDarts(std::uint32_t c) const { return orbit<0, 1, 2>(m.cellAttr[c]->dart()); }
+
+  std::vector<std::uint32_t> verticesOfCell(std::uint32_t c) const {
+    std::vector<std::uint32_t> v;
+    for (Dart d : cellDarts(c))
+      v.push_back(m.particleOf(d));
+    std::sort(v.begin(), v.end());
+    v.erase(std::unique(v.begin(), v.end()), v.end());
+    return v;
+  }
+
+  /// Forward darts of the cell's faces, one per face, each face's vertex cycle in order.
+  std::vector<std::vector<Dart>> facesOfCell(std::uint32_t c) const {
+    std::vector<std::vector<Dart>> faces;
+    const auto mark = lcc.get_new_mark();
+    std::vector<Dart> touched;
+    for (Dart d : cellDarts(c)) {
+      if (!lcc.is_marked(d, m.forwardMark) || lcc.is_marked(d, mark))
+        continue;
+      std::vector<Dart> cycle;
+      Dart cur = d;
+      do {
+        lcc.mark(cur, mark);
+        touched.push_back(cur);
+        cycle.push_back(cur);
+        cur = lcc.alpha<0, 1>(cur);
+      } while (cur != d);
+      faces.push_back(std::move(cycle));
+    }
+    for (Dart e : touched)
+      lcc.unmark(e, mark);
+    lcc.free_mark(mark);
+    return faces;
+  }
+
+  double cellVolumeOf(std::uint32_t c) const {
+    double v = 0;
+    for (const auto& face : facesOfCell(c)) {
+      const Eigen::Vector3d& a = m.rest[m.particleOf(face[0])];
+      for (std::size_t k = 1; k + 1 < face.size(); ++k)
+        v += a.dot(m.rest[m.particleOf(face[k])].cross(m.rest[m.particleOf(face[k + 1])]));
+    }
+    return v / 6.0;
+  }
+
+  Eigen::Vector3d centroidOf(std::uint32_t c) const {
+    Eigen::Vector3d s = Eigen::Vector3d::Zero();
+    for (std::uint32_t p : cellVertices[c])
+      s += m.rest[p];
+    return s / double(std::max<std::size_t>(1, cellVertices[c].size()));
+  }
+
+  // ---- spatial indices --------------------------------------------------------------------
+
+  std::array<int, 3> bucketOf(const Eigen::Vector3d& p) const {
+    return {int(std::floor(p.x() / bucket)), int(std::floor(p.y() / bucket)), int(std::floor(p.z() / bucket))};
+  }
+
+  void addCellToGrid(std::uint32_t c) {
+    const auto b = bucketOf(centroidOf(c));
+    cellGrid[bucketKey(b[0], b[1], b[2])].push_back(c);
+  }
+
+  template <class F>
+  void forBuckets(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, F&& f) const {
+    const auto a = bucketOf(lo), b = bucketOf(hi);
+    for (int z = a[2]; z <= b[2]; ++z)
+      for (int y = a[1]; y <= b[1]; ++y)
+        for (int x = a[0]; x <= b[0]; ++x)
+          f(bucketKey(x, y, z));
+  }
+
+  /// Key of a swept-surface vertex, quantised so that shared corners compare equal.
+  std::array<std::int64_t, 3> pointKey(const Eigen::Vector3d& p) const {
+    const double q = 1e-7 * h;
+    return {std::llround(p.x() / q), std::llround(p.y() / q), std::llround(p.z() / q)};
+  }
+  std::map<std::pair<std::array<std::int64_t, 3>, std::array<std::int64_t, 3>>, bool> sweptEdges;
+
+  /// Orients a batch of new triangles like their neighbours on the swept surface (a shared
+  /// edge runs the other way in each), so the surface keeps its sides wherever the blade goes:
+  /// breadth first over shared edges, starting from triangles that touch the surface so far.
+  std::vector<SweptTriangle> orientBatch(std::vector<SweptTriangle> tris) const {
+    using Key = std::array<std::int64_t, 3>;
+    std::map<std::pair<Key, Key>, std::vector<std::size_t>> byEdge; // undirected
+    auto undirected = [](Key a, Key b) { return a < b ? std::make_pair(a, b) : std::make_pair(b, a); };
+    for (std::size_t i = 0; i < tris.size(); ++i)
+      for (int k = 0; k < 3; ++k)
+        byEdge[undirected(pointKey(tris[i][k]), pointKey(tris[i][(k + 1) % 3]))].push_back(i);
+    std::vector<int> state(tris.size(), 0); // 0 unvisited, 1 placed
+    std::vector<std::size_t> queue;
+    auto flipIfRunsWith = [&](SweptTriangle& t, const Key& a, const Key& b) {
+      for (int k = 0; k < 3; ++k)
+        if (pointKey(t[k]) == a && pointKey(t[(k + 1) % 3]) == b) {
+          std::swap(t[1], t[2]);
+          return;
+        }
+    };
+    auto placeFromExisting = [&](std::size_t i) {
+      for (int k = 0; k < 3; ++k) {
+        const Key a = pointKey(tris[i][k]), b = pointKey(tris[i][(k + 1) % 3]);
+        if (sweptEdges.count({a, b})) {
+          std::swap(tris[i][1], tris[i][2]);
+          return true;
+        }
+        if (sweptEdges.count({b, a}))
+          return true;
+      }
+      return false;
+    };
+    auto spread = [&]() {
+      for (std::size_t q = 0; q < queue.size(); ++q) {
+        const SweptTriangle& t = tris[queue[q]];
+        for (int k = 0; k < 3; ++k) {
+          const Key a = pointKey(t[k]), b = pointKey(t[(k + 1) % 3]);
+          for (std::size_t j : byEdge[undirected(a, b)])
+            if (state[j] == 0) {
+              flipIfRunsWith(tris[j], a, b);
+              state[j] = 1;
+              queue.push_back(j);
+            }
+        }
+      }
+    };
+    for (std::size_t i = 0; i < tris.size(); ++i)
+      if (state[i] == 0 && placeFromExisting(i)) {
+        state[i] = 1;
+        queue.push_back(i);
+        spread();
+      }
+    for (std::size_t i = 0; i < tris.size(); ++i)
+      if (state[i] == 0) {
+        state[i] = 1;
+        queue.push_back(i);
+        spread();
+      }
+    return tris;
+  }
+
+  void addSwept(SweptTriangle t) {
+    Eigen::Vector3d n = (t[1] - t[0]).cross(t[2] - t[0]);
+    if (n.norm() < 1e-12 * h * h)
+      return; // degenerate (blade not moving)
+    for (int k = 0; k < 3; ++k)
+      sweptEdges[{pointKey(t[k]), pointKey(t[(k + 1) % 3])}] = true;
+    n = (t[1] - t[0]).cross(t[2] - t[0]).normalized();
+    const std::uint32_t id = std::uint32_t(swept.size());
+    swept.push_back(t);
+    sweptNormal.push_back(n);
+    Eigen::Vector3d lo = t[0].cwiseMin(t[1]).cwiseMin(t[2]), hi = t[0].cwiseMax(t[1]).cwiseMax(t[2]);
+    forBuckets(lo, hi, [&](std::int64_t k) { sweptGrid[k].push_back(id); });
+  }
+
+  /// Swept triangles whose bucket is near p (within one bucket).
+  template <class F>
+  void forSweptNear(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, F&& f) const {
+    std::vector<std::uint32_t> ids;
+    forBuckets(lo, hi, [&](std::int64_t k) {
+      auto it = sweptGrid.find(k);
+      if (it != sweptGrid.end())
+        ids.insert(ids.end(), it->second.begin(), it->second.end());
+    });
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    for (std::uint32_t id : ids)
+      f(id);
+  }
+
+  /// Signed distance to the swept surface (nearest triangle's oriented plane side), and
+  /// whether any swept triangle is within reach.
+  double signedDistance(const Eigen::Vector3d& p, bool* near = nullptr) const {
+    double best = INFINITY, sign = 1;
+    const Eigen::Vector3d r = Eigen::Vector3d::Constant(bucket);
+    forSweptNear(p - r, p + r, [&](std::uint32_t id) {
+      const SweptTriangle& t = swept[id];
+      const Eigen::Vector3d q = closestOnTriangle(p, t[0], t[1], t[2]);
+      const double d = (p - q).norm();
+      if (d < best) {
+        best = d;
+        sign = (p - t[0]).dot(sweptNormal[id]) >= 0 ? 1 : -1;
+      }
+    });
+    if (near)
+      *near = std::isfinite(best);
+    return std::isfinite(best) ? sign * best : INFINITY;
+  }
+
+  /// First crossing parameter of segment p-q with the swept surface, or negative.
+  double crossing(const Eigen::Vector3d& p, const Eigen::Vector3d& q) const {
+    double best = -1;
+    forSweptNear(p.cwiseMin(q), p.cwiseMax(q), [&](std::uint32_t id) {
+      const double t = segmentTriangle(p, q, swept[id]);
+      if (t >= 0 && (best < 0 || t < best))
+        best = t;
+    });
+    return best;
+  }
+
+  // ---- embeddings -------------------------------------------------------------------------
+
+  void subtractContribution(std::uint32_t c) {
+    const auto& vs = cellVertices[c];
+    const double share = m.materials[m.cellTissue[c]].density * m.cellVolume[c] / double(vs.size());
+    for (std::uint32_t p : vs)
+      m.mass[p] -= share;
+  }
+  void addContribution(std::uint32_t c) {
+    const auto& vs = cellVertices[c];
+    const double share = m.materials[m.cellTissue[c]].density * m.cellVolume[c] / double(vs.size());
+    for (std::uint32_t p : vs)
+      m.mass[p] += share;
+  }
+
+  std::uint32_t newParticle(const Eigen::Vector3d& rest) {
+    const std::uint32_t id = std::uint32_t(m.rest.size());
+    gm::VertexAttr a = lcc.create_vertex_attribute(gm::Point(rest.x(), rest.y(), rest.z()));
+    a->info() = id;
+    m.rest.push_back(rest);
+    m.mass.push_back(0);
+    m.vertexAttr.push_back(a);
+    m.particleAlive.push_back(1);
+    onCut.push_back(0);
+    return id;
+  }
+
+  std::uint32_t newEdge(double stiffness) {
+    const std::uint32_t id = std::uint32_t(m.edgeStiffness.size());
+    gm::EdgeAttr a = lcc.create_attribute<1>();
+    a->info() = id;
+    m.edgeStiffness.push_back(stiffness);
+    m.edgeAttr.push_back(a);
+    m.edgeAlive.push_back(1);
+    return id;
+  }
+
+  void setFlags(Dart d, bool forward, bool cut) {
+    if (forward)
+      lcc.mark(d, m.forwardMark);
+    if (cut)
+      lcc.mark(d, m.cutMark);
+  }
+
+  // ---- dart surgery -----------------------------------------------------------------------
+
+  /// Inserts vertex @p p (a new particle) on the edge of dart @p d, in every face and cell
+  /// around it. The half towards d's vertex keeps the edge; the other half is a new edge.
+  /// Returns the new particle. Stiffness is shared by length.
+  std::uint32_t splitEdge(Dart d, const Eigen::Vector3d& p, CutChange& change,
+                          std::vector<std::uint32_t>& touchedCells) {
+    const std::uint32_t u = m.particleOf(d), v = m.particleOf(lcc.alpha<0>(d));
+    const std::uint32_t w = newParticle(p);
+    onCut[w] = 1;
+    change.newParticles.push_back(w);
+    // The new vertex starts where the edge's nearer end is.
+    change.newParticleSource.push_back((p - m.rest[u]).norm() <= (p - m.rest[v]).norm() ? u : v);
+    const std::uint32_t oldEdge = m.edgeOf(d);
+    const double len = (m.rest[v] - m.rest[u]).norm();
+    const double kU = len > 0 ? m.edgeStiffness[oldEdge] * (p - m.rest[u]).norm() / len : 0;
+    const double kV = m.edgeStiffness[oldEdge] - kU;
+    m.edgeStiffness[oldEdge] = kU;
+    const std::uint32_t farEdge = newEdge(kV);
+
+    // Darts of the edge at u: each gets a twin at w (alpha0), and its old alpha0 partner
+    // at v gets a twin at w too; the two twins are alpha1-linked.
+    const std::vector<Dart> ring = orbit<0, 2, 3>(d);
+    std::vector<Dart> atU;
+    for (Dart e : ring)
+      if (m.particleOf(e) == u)
+        atU.push_back(e);
+    std::unordered_map<const void*, std::pair<Dart, Dart>> twin; // dart at u -> (new at w near u, new at w near v)
+    for (Dart a : atU) {
+      const Dart b = lcc.alpha<0>(a);
+      const Dart aw = lcc.create_dart(), bw = lcc.create_dart();
+      const bool fwd = lcc.is_marked(a, m.forwardMark), cut = lcc.is_marked(a, m.cutMark);
+      lcc.unlink_alpha<0>(a);
+      lcc.basic_link_alpha<0>(a, aw);
+      lcc.basic_link_alpha<0>(bw, b);
+      lcc.basic_link_alpha<1>(aw, bw);
+      setFlags(aw, !fwd, cut);
+      setFlags(bw, fwd, cut);
+      lcc.set_dart_attribute<0>(aw, m.vertexAttr[w]);
+      lcc.set_dart_attribute<0>(bw, m.vertexAttr[w]);
+      lcc.set_dart_attribute<3>(aw, lcc.attribute<3>(a));
+      lcc.set_dart_attribute<3>(bw, lcc.attribute<3>(a));
+      lcc.set_dart_attribute<1>(aw, m.edgeAttr[oldEdge]);
+      lcc.set_dart_attribute<1>(bw, m.edgeAttr[farEdge]);
+      lcc.set_dart_attribute<1>(b, m.edgeAttr[farEdge]);
+      twin[&*a] = {aw, bw};
+    }
+    for (Dart a : atU) {
+      const auto [aw, bw] = twin[&*a];
+      for (int i : {2, 3}) {
+        if (lcc.is_free(a, i))
+          continue;
+        const auto& o = twin.at(&*lcc.alpha(a, i));
+        if (&*aw < &*o.first) {
+          lcc.basic_link_alpha(aw, o.first, i);
+          lcc.basic_link_alpha(bw, o.second, i);
+        }
+      }
+      const std::uint32_t c = m.cellOf(a);
+      touchedCells.push_back(c);
+    }
+    return w;
+  }
+
+  /// Splits the face of forward dart cycle @p face (in one cell) between positions i and j of
+  /// its vertex cycle (not adjacent), and its alpha3 twin the same way. The new edge has no
+  /// stiffness of its own.
+  void splitFace(const std::vector<Dart>& face, std::size_t i, std::size_t j) {
+    const std::uint32_t edge = newEdge(0.0);
+    auto splitSide = [&](const std::vector<Dart>& cyc, std::size_t a, std::size_t b) {
+      // cyc: forward darts f_k at v_k. Sub-face 1 = v_a..v_b, sub-face 2 = v_b..v_a.
+      const Dart fa = cyc[a], fb = cyc[b];
+      const Dart ba = lcc.alpha<1>(fa), bb = lcc.alpha<1>(fb); // backward darts at v_a, v_b
+      const bool fwd = lcc.is_marked(fa, m.forwardMark), cut = lcc.is_marked(fa, m.cutMark);
+      const Dart c1 = lcc.create_dart(), c1b = lcc.create_dart(); // sub-face 1: v_b -> v_a
+      const Dart c2 = lcc.create_dart(), c2b = lcc.create_dart(); // sub-face 2: v_a -> v_b
+      lcc.unlink_alpha<1>(fa);
+      lcc.unlink_alpha<1>(fb);
+      lcc.basic_link_alpha<0>(c1, c1b);
+      lcc.basic_link_alpha<0>(c2, c2b);
+      lcc.basic_link_alpha<1>(bb, c1);  // at v_b, sub-face 1
+      lcc.basic_link_alpha<1>(c1b, fa); // at v_a, sub-face 1
+      lcc.basic_link_alpha<1>(ba, c2);  // at v_a, sub-face 2
+      lcc.basic_link_alpha<1>(c2b, fb); // at v_b, sub-face 2
+      lcc.basic_link_alpha<2>(c1, c2b); // at v_b
+      lcc.basic_link_alpha<2>(c1b, c2); // at v_a
+      setFlags(c1, fwd, cut);
+      setFlags(c2, fwd, cut);
+      setFlags(c1b, !fwd, cut);
+      setFlags(c2b, !fwd, cut);
+      const auto va = lcc.attribute<0>(fa), vb = lcc.attribute<0>(fb);
+      for (Dart x : {c1, c2b})
+        lcc.set_dart_attribute<0>(x, vb);
+      for (Dart x : {c1b, c2})
+        lcc.set_dart_attribute<0>(x, va);
+      for (Dart x : {c1, c1b, c2, c2b}) {
+        lcc.set_dart_attribute<1>(x, m.edgeAttr[edge]);
+        lcc.set_dart_attribute<3>(x, lcc.attribute<3>(fa));
+      }
+      return std::array<Dart, 4>{c1, c1b, c2, c2b};
+    };
+    const std::array<Dart, 4> mine = splitSide(face, i, j);
+    const Dart f0 = face[0];
+    if (lcc.is_free<3>(f0))
+      return;
+    // The twin: walk it from the alpha3 image of each of our forward darts (a backward dart
+    // there, at the same vertex); its forward cycle runs the other way.
+    // Twin forward darts: alpha3 of our backward darts. Our backward dart at v_{k+1} is
+    // alpha0(f_k); its twin is forward at v_{k+1} going to v_k.
+    std::vector<Dart> tw;
+    Dart t0 = lcc.alpha<3>(lcc.alpha<0>(face[0])); // forward at v_1 towards v_0
+    Dart cur = t0;
+    do {
+      tw.push_back(cur);
+      cur = lcc.alpha<0, 1>(cur);
+    } while (cur != t0 && tw.size() <= face.size() + 2);
+    // tw[k] sits at v_{1-k mod n}.
+    const std::size_t n = face.size();
+    auto posOf = [&](std::size_t v) { return (1 + n - v) % n; };
+    const std::size_t ti = posOf(i), tj = posOf(j);
+    // In the twin, going forward from v_b reaches v_a: sub-face "v_b..v_a" there is our 1.
+    const std::array<Dart, 4> theirs = splitSide(tw, tj, ti);
+    // theirs: c1 (sub-face v_a..v_b seen from there, from v_a: their "1" is v_tj..v_ti i.e.
+    // from v_b to v_a in their order = our sub-face 1) at v_ti=v_a; c1b at v_b; c2 at v_b; c2b at v_a.
+    // Our sub-face 1 darts: c1 at v_b, c1b at v_a. Theirs for our sub-face 1: c1 at v_a, c1b at v_b.
+    lcc.basic_link_alpha<3>(mine[0], theirs[1]); // v_b, sub-face 1
+    lcc.basic_link_alpha<3>(mine[1], theirs[0]); // v_a, sub-face 1
+    lcc.basic_link_alpha<3>(mine[2], theirs[3]); // v_a, sub-face 2
+    lcc.basic_link_alpha<3>(mine[3], theirs[2]); // v_b, sub-face 2
+  }
+
+  /// Vertex orbit of dart @p d after a dissociation: if @p other (a dart that shared the vertex
+  /// before) is no longer in it, the orbit of @p other gets a new particle. Returns it or -1.
+  std::int64_t splitVertexIfApart(Dart d, Dart other, CutChange& change) {
+    const std::vector<Dart> mine = orbit<1, 2, 3>(d);
+    for (Dart e : mine)
+      if (e == other)
+        return -1;
+    const std::uint32_t old = m.particleOf(d);
+    const std::uint32_t p = newParticle(m.rest[old]);
+    onCut[p] = onCut[old];
+    for (Dart e : orbit<1, 2, 3>(other)) {
+      lcc.set_dart_attribute<0>(e, m.vertexAttr[p]);
+      orbitTouched.push_back(m.cellOf(e));
+    }
+    // Keep the vertex attribute's designated dart on its own side.
+    m.vertexAttr[old]->set_dart(d);
+    change.newParticles.push_back(p);
+    change.newParticleSource.push_back(old);
+    return p;
+  }
+
+  /// Edge orbit likewise; the stiffness is shared by the volume of the cells on each side.
+  void splitEdgeIfApart(Dart d, Dart other) {
+    const std::vector<Dart> mine = orbit<0, 2, 3>(d);
+    for (Dart e : mine)
+      if (e == other)
+        return;
+    const std::vector<Dart> theirs = orbit<0, 2, 3>(other);
+    auto volumeAround = [&](const std::vector<Dart>& ds) {
+      std::set<std::uint32_t> cells;
+      for (Dart e : ds)
+        cells.insert(m.cellOf(e));
+      double v = 0;
+      for (auto c : cells)
+        v += m.cellVolume[c];
+      return v;
+    };
+    const double va = volumeAround(mine), vb = volumeAround(theirs);
+    const std::uint32_t old = m.edgeOf(d);
+    const double k = m.edgeStiffness[old];
+    const double kb = va + vb > 0 ? k * vb / (va + vb) : 0.5 * k;
+    m.edgeStiffness[old] = k - kb;
+    const std::uint32_t e = newEdge(kb);
+    for (Dart x : theirs)
+      lcc.set_dart_attribute<1>(x, m.edgeAttr[e]);
+    m.edgeAttr[old]->set_dart(d);
+  }
+
+  /// Unlinks alpha3 across the face of @p face (forward cycle, one side), marks both sides as
+  /// cut walls and splits the vertex and edge orbits that fell apart.
+  void dissociateFace(const std::vector<Dart>& face, CutChange& change) {
+    std::vector<std::pair<Dart, Dart>> pairs;
+    for (Dart f : face)
+      for (Dart x : {f, lcc.alpha<0>(f)}) {
+        if (lcc.is_free<3>(x))
+          continue;
+        pairs.push_back({x, lcc.alpha<3>(x)});
+      }
+    if (pairs.empty())
+      return;
+    for (auto& [a, b] : pairs) {
+      lcc.unlink_alpha<3>(a);
+      lcc.mark(a, m.cutMark);
+      lcc.mark(b, m.cutMark);
+    }
+    ++change.dissociatedFaces;
+    // Each vertex and edge of the face once: forward dart f_k holds vertex k and edge k.
+    for (std::size_t k = 0; k < face.size(); ++k) {
+      const Dart f = face[k];
+      auto it = std::find_if(pairs.begin(), pairs.end(), [&](const auto& pr) { return pr.first == f; });
+      if (it == pairs.end())
+        continue;
+      splitVertexIfApart(f, it->second, change);
+      splitEdgeIfApart(f, it->second);
+    }
+  }
+
+  // ---- the cut ----------------------------------------------------------------------------
+
+  enum class CellState { Untouched, Waiting, Split, Skipped };
+
+  CellState trySplit(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched) {
+    const auto faces = facesOfCell(c);
+    // A vertex within minEdgeFraction of the swept surface is taken to lie on it (the cut
+    // passes through the vertex instead of leaving a sliver); so is a vertex an earlier split
+    // put on the surface.
+    const double onTol = settings.minEdgeFraction * h;
+    const double cutTol = (settings.minEdgeFraction * 1.01 + 1e-6) * h;
+    std::unordered_map<std::uint32_t, int> side; // +1, -1, 0 = on the cut
+    bool anyPlus = false, anyMinus = false, anyNear = false;
+    for (std::uint32_t p : cellVertices[c]) {
+      bool near = false;
+      const double d = signedDistance(m.rest[p], &near);
+      anyNear |= near;
+      int s = d >= 0 ? 1 : -1;
+      if (std::abs(d) < onTol || (onCut[p] && std::abs(d) < cutTol))
+        s = 0;
+      side[p] = s;
+      anyPlus |= s > 0;
+      anyMinus |= s < 0;
+    }
+    if (!anyNear)
+      return CellState::Untouched;
+    if (!(anyPlus && anyMinus)) {
+      // The surface may run along faces of this cell: dissociate sewn faces that lie on it.
+      bool any = false;
+      for (const auto& face : faces) {
+        if (lcc.is_free<3>(face[0]))
+          continue;
+        Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+        bool allOn = true;
+        for (Dart f : face) {
+          allOn &= side[m.particleOf(f)] == 0;
+          centre += m.rest[m.particleOf(f)];
+        }
+        if (!allOn || std::abs(signedDistance(centre / double(face.size()))) > cutTol)
+          continue;
+        const std::uint32_t other = m.cellOf(lcc.alpha<3>(face[0]));
+        dissociateFace(face, change);
+        touched.push_back(c);
+        touched.push_back(other);
+        any = true;
+      }
+      return any ? CellState::Split : CellState::Untouched;
+    }
+
+    // Edges whose ends lie on opposite sides must be crossed by the swept surface; otherwise
+    // the cut front is still inside this cell.
+    struct Crossing {
+      Dart dart; // a dart of the edge at its '+' end
+      double t;  // from that end
+    };
+    std::map<std::uint32_t, Crossing> crossings; // by edge id
+    bool missing = false;
+    for (const auto& face : faces)
+      for (Dart f : face) {
+        const std::uint32_t a = m.particleOf(f), b = m.particleOf(lcc.alpha<0>(f));
+        if (side[a] == 0 || side[b] == 0 || side[a] == side[b])
+          continue;
+        const std::uint32_t e = m.edgeOf(f);
+        if (crossings.count(e))
+          continue;
+        const Dart plusDart = side[a] > 0 ? f : lcc.alpha<0>(f);
+        const Eigen::Vector3d& p = m.rest[m.particleOf(plusDart)];
+        const Eigen::Vector3d& q = m.rest[m.particleOf(lcc.alpha<0>(plusDart))];
+        double t = crossing(p, q);
+        if (t < 0) {
+          missing = true;
+          continue;
+        }
+        t = std::clamp(t, settings.minEdgeFraction, 1.0 - settings.minEdgeFraction);
+        crossings[e] = {plusDart, t};
+      }
+    // Opposite sides without a crossing: the front has not reached that edge yet. The cell
+    // waits if the front has entered it (some edge crossed, or a vertex on the cut).
+    if (missing) {
+      bool entered = !crossings.empty();
+      for (const auto& [p, sd] : side)
+        entered |= sd == 0;
+      return entered ? CellState::Waiting : CellState::Untouched;
+    }
+    // Each face with both sides needs exactly two points on the cut.
+    for (const auto& face : faces) {
+      int plus = 0, minus = 0, onCutCount = 0, crossed = 0;
+      for (Dart f : face) {
+        const int s = side[m.particleOf(f)];
+        plus += s > 0;
+        minus += s < 0;
+        onCutCount += s == 0;
+        crossed += crossings.count(m.edgeOf(f)) ? 1 : 0;
+      }
+      if (plus && minus && onCutCount + crossed != 2)
+        return CellState::Skipped;
+    }
+
+    // 1) Vertices on crossed edges (every cell around the edge gains the vertex).
+    subtractAround(c, crossings, touched);
+    for (auto& [e, x] : crossings) {
+      const Eigen::Vector3d& p = m.rest[m.particleOf(x.dart)];
+      const Eigen::Vector3d& q = m.rest[m.particleOf(lcc.alpha<0>(x.dart))];
+      const std::uint32_t w = splitEdge(x.dart, p + x.t * (q - p), change, touched);
+      side[w] = 0;
+    }
+    // 2) Faces with both sides get an edge between their two cut points.
+    for (const auto& face : facesOfCell(c)) {
+      std::vector<std::size_t> cutPos;
+      int plus = 0, minus = 0;
+      for (std::size_t k = 0; k < face.size(); ++k) {
+        const int s = side[m.particleOf(face[k])];
+        plus += s > 0;
+        minus += s < 0;
+        if (s == 0)
+          cutPos.push_back(k);
+      }
+      if (!(plus && minus) || cutPos.size() != 2)
+        continue;
+      const std::size_t i = cutPos[0], j = cutPos[1];
+      if (j - i == 1 || (i == 0 && j == face.size() - 1))
+        continue;
+      splitFace(face, i, j);
+    }
+    // 3) The loop: edges of the cell joining two cut points between a '+' and a '-' face.
+    const auto faces2 = facesOfCell(c);
+    std::unordered_map<const void*, int> faceSide; // forward dart -> side of its face
+    for (const auto& face : faces2) {
+      int s = 0;
+      for (Dart f : face)
+        if (side[m.particleOf(f)] != 0)
+          s = side[m.particleOf(f)];
+      for (Dart f : face) {
+        faceSide[&*f] = s;
+        faceSide[&*lcc.alpha<0>(f)] = s;
+      }
+    }
+    // Loop darts on the '+' side: a dart x in a '+' face whose edge joins two cut points and
+    // whose alpha2 neighbour lies in a '-' face.
+    std::vector<Dart> loop;
+    for (const auto& face : faces2)
+      for (Dart f : face) {
+        if (faceSide[&*f] <= 0)
+          continue;
+        const Dart g = lcc.alpha<0>(f);
+        if (side[m.particleOf(f)] != 0 || side[m.particleOf(g)] != 0)
+          continue;
+        if (faceSide[&*lcc.alpha<2>(f)] >= 0)
+          continue;
+        loop.push_back(f);
+      }
+    if (loop.size() < 3)
+      return CellState::Skipped;
+    // Order the loop: from dart f (at a, edge a-b in a '+' face) the next loop edge starts at b.
+    std::vector<Dart> ordered{loop[0]};
+    std::vector<bool> used(loop.size(), false);
+    used[0] = true;
+    while (ordered.size() < loop.size()) {
+      const std::uint32_t b = m.particleOf(lcc.alpha<0>(ordered.back()));
+      bool found = false;
+      for (std::size_t k = 0; k < loop.size() && !found; ++k)
+        if (!used[k] && m.particleOf(loop[k]) == b) {
+          used[k] = true;
+          ordered.push_back(loop[k]);
+          found = true;
+        }
+      if (!found)
+        return CellState::Skipped; // not a single loop
+    }
+    if (m.particleOf(lcc.alpha<0>(ordered.back())) != m.particleOf(ordered.front()))
+      return CellState::Skipped;
+
+    // 4) Split the cell: two new polygons along the loop, not sewn to each other.
+    const std::uint32_t newCell = splitVolume(c, ordered, change);
+    // 5) Embeddings of both parts and of every cell that gained a vertex.
+    touched.push_back(c);
+    touched.push_back(newCell);
+    return CellState::Split;
+  }
+
+  /// Removes the mass contributions of every cell that the coming edge splits will touch.
+  template <class Map>
+  void subtractAround(std::uint32_t c, const Map& crossings, std::vector<std::uint32_t>& touched) {
+    std::set<std::uint32_t> cells{c};
+    for (const auto& [e, x] : crossings)
+      for (Dart d : orbit<0, 2, 3>(x.dart))
+        cells.insert(m.cellOf(d));
+    for (std::uint32_t k : cells) {
+      if (std::find(subtracted.begin(), subtracted.end(), k) != subtracted.end())
+        continue;
+      subtractContribution(k);
+      subtracted.push_back(k);
+      touched.push_back(k);
+    }
+  }
+  std::vector<std::uint32_t> subtracted; ///< cells whose mass share is out until re-added
+  std::vector<std::uint32_t> orbitTouched; ///< cells that now hold a newly split-off particle
+
+  /// Splits cell c along the ordered loop (darts in '+' faces). The '-' part becomes a new
+  /// cell. Both new faces are cut walls. Returns the new cell id.
+  std::uint32_t splitVolume(std::uint32_t c, const std::vector<Dart>& loop, CutChange& change) {
+    const std::size_t n = loop.size();
+    // Polygon A closes the '+' part, polygon B the '-' part. For loop edge k (x = loop[k] at
+    // w_k, y = alpha2(x) in the '-' face): A gets darts aK (at w_k) and aK' (at w_k+1)
+    // alpha2-linked to x and alpha0(x); B likewise to y and alpha0(y).
+    std::vector<Dart> a0(n), a1(n), b0(n), b1(n);
+    std::vector<Dart> xs(loop), ys(n);
+    for (std::size_t k = 0; k < n; ++k)
+      ys[k] = lcc.alpha<2>(xs[k]);
+    const bool cut = true;
+    for (std::size_t k = 0; k < n; ++k) {
+      a0[k] = lcc.create_dart();
+      a1[k] = lcc.create_dart();
+      b0[k] = lcc.create_dart();
+      b1[k] = lcc.create_dart();
+      const Dart x = xs[k], x0 = lcc.alpha<0>(x), y = ys[k], y0 = lcc.alpha<0>(y);
+      lcc.unlink_alpha<2>(x);
+      lcc.unlink_alpha<2>(x0);
+      lcc.basic_link_alpha<2>(x, a0[k]);
+      lcc.basic_link_alpha<2>(x0, a1[k]);
+      lcc.basic_link_alpha<2>(y, b0[k]);
+      lcc.basic_link_alpha<2>(y0, b1[k]);
+      lcc.basic_link_alpha<0>(a0[k], a1[k]);
+      lcc.basic_link_alpha<0>(b0[k], b1[k]);
+      setFlags(a0[k], !lcc.is_marked(x, m.forwardMark), cut);
+      setFlags(a1[k], !lcc.is_marked(x0, m.forwardMark), cut);
+      setFlags(b0[k], !lcc.is_marked(y, m.forwardMark), cut);
+      setFlags(b1[k], !lcc.is_marked(y0, m.forwardMark), cut);
+      for (auto [nd, od] : {std::pair{a0[k], x}, {a1[k], x0}, {b0[k], y}, {b1[k], y0}}) {
+        lcc.set_dart_attribute<0>(nd, lcc.attribute<0>(od));
+        lcc.set_dart_attribute<1>(nd, lcc.attribute<1>(od));
+        lcc.set_dart_attribute<3>(nd, lcc.attribute<3>(od));
+      }
+    }
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t next = (k + 1) % n;
+      lcc.basic_link_alpha<1>(a1[k], a0[next]);
+      lcc.basic_link_alpha<1>(b1[k], b0[next]);
+    }
+    // The '-' part gets a new volume attribute.
+    const std::uint32_t nc = std::uint32_t(m.cellVolume.size());
+    gm::VolumeAttr va = lcc.create_attribute<3>();
+    va->info() = nc;
+    m.cellVolume.push_back(0);
+    m.cellTissue.push_back(m.cellTissue[c]);
+    m.cellAttr.push_back(va);
+    m.cellAlive.push_back(1);
+    cellVertices.emplace_back();
+    for (Dart d : orbit<0, 1, 2>(b0[0]))
+      lcc.set_dart_attribute<3>(d, va);
+    m.cellAttr[c]->set_dart(a0[0]);
+    change.newCells.push_back(nc);
+    change.newCellSource.push_back(c);
+    ++change.splitCells;
+    ++change.dissociatedFaces;
+    // Orbits of the loop's vertices and edges: each may have fallen apart.
+    for (std::size_t k = 0; k < n; ++k) {
+      splitVertexIfApart(a0[k], b0[k], change);
+      splitEdgeIfApart(a0[k], b0[k]);
+    }
+    return nc;
+  }
+
+  /// Re-derives volumes, vertex lists and masses of the touched cells.
+  void refresh(std::vector<std::uint32_t>& touched, CutChange& change) {
+    touched.insert(touched.end(), orbitTouched.begin(), orbitTouched.end());
+    orbitTouched.clear();
+    std::sort(touched.begin(), touched.end());
+    touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+    for (std::uint32_t c : touched) {
+      const bool wasOut = std::find(subtracted.begin(), subtracted.end(), c) != subtracted.end();
+      if (!wasOut && !cellVertices[c].empty())
+        subtractContribution(c);
+      m.cellVolume[c] = cellVolumeOf(c);
+      cellVertices[c] = verticesOfCell(c);
+      addContribution(c);
+      if (std::find(change.newCells.begin(), change.newCells.end(), c) == change.newCells.end())
+        change.changedCells.push_back(c);
+      else
+        addCellToGrid(c);
+    }
+    subtracted.clear();
+  }
+
+  CutChange cutStep(const std::vector<SweptTriangle>& tris) {
+    CutChange change;
+    std::set<std::uint32_t> candidates(pending.begin(), pending.end());
+    for (const auto& t : orientBatch(tris)) {
+      const std::size_t before = swept.size();
+      addSwept(t);
+      if (swept.size() == before)
+        continue;
+      const Eigen::Vector3d r = Eigen::Vector3d::Constant(1.5 * h);
+      const Eigen::Vector3d lo = t[0].cwiseMin(t[1]).cwiseMin(t[2]) - r;
+      const Eigen::Vector3d hi = t[0].cwiseMax(t[1]).cwiseMax(t[2]) + r;
+      forBuckets(lo, hi, [&](std::int64_t k) {
+        auto it = cellGrid.find(k);
+        if (it != cellGrid.end())
+          candidates.insert(it->second.begin(), it->second.end());
+      });
+    }
+    pending.clear();
+    std::vector<std::uint32_t> touched;
+    if (settings.mode == CutMode::Snap) {
+      for (std::uint32_t c : candidates)
+        if (m.cellAlive[c])
+          snapCell(c, change, touched);
+    } else {
+      for (std::uint32_t c : candidates) {
+        if (!m.cellAlive[c])
+          continue;
+        const CellState s = trySplit(c, change, touched);
+        if (s == CellState::Waiting) {
+          pending.insert(c);
+          ++change.waitingCells;
+        } else if (s == CellState::Skipped) {
+          ++change.skippedCells;
+          snapCell(c, change, touched); // fall back to the faces we have
+        }
+        refresh(touched, change);
+        touched.clear();
+      }
+    }
+    refresh(touched, change);
+    std::sort(change.changedCells.begin(), change.changedCells.end());
+    change.changedCells.erase(std::unique(change.changedCells.begin(), change.changedCells.end()),
+                              change.changedCells.end());
+    return change;
+  }
+
+  /// Snap mode: dissociate the sewn faces of cell c whose dual segment crosses the surface.
+  void snapCell(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched) {
+    const Eigen::Vector3d mine = centroidOf(c);
+    for (const auto& face : facesOfCell(c)) {
+      if (lcc.is_free<3>(face[0]))
+        continue;
+      const std::uint32_t other = m.cellOf(lcc.alpha<3>(face[0]));
+      const Eigen::Vector3d theirs = centroidOf(other);
+      // Sides by the sign of the distance, a centroid on the surface counting as '+', so a
+      // face between a cell centred on the surface and its neighbours is decided once.
+      if ((signedDistance(mine) >= 0) == (signedDistance(theirs) >= 0) || crossing(mine, theirs) < 0)
+        continue;
+      dissociateFace(face, change);
+      touched.push_back(c);
+      touched.push_back(other);
+    }
+  }
+};
+
+Cutter::Cutter(TissueMap& map, const CutSettings& settings)
+    : impl_(std::make_unique<Impl>(map.impl(), settings)) {}
+Cutter::~Cutter() = default;
+
+CutChange Cutter::cut(const std::vector<SweptTriangle>& swept) { return impl_->cutStep(swept); }
+
+const std::vector<SweptTriangle>& Cutter::sweptSurface() const { return impl_->swept; }
+std::size_t Cutter::cellCount() const { return impl_->m.cellAlive.size(); }
+bool Cutter::cellAlive(std::uint32_t c) const { return impl_->m.cellAlive[c] != 0; }
+Eigen::Vector3d Cutter::cellCentroid(std::uint32_t c) const { return impl_->centroidOf(c); }
+
+std::size_t Cutter::countPieces() const {
+  const Impl& I = *impl_;
+  const std::size_t n = I.m.cellAlive.size();
+  std::vector<int> piece(n, -1);
+  std::size_t pieces = 0;
+  for (std::uint32_t s = 0; s < n; ++s) {
+    if (!I.m.cellAlive[s] || piece[s] >= 0)
+      continue;
+    std::vector<std::uint32_t> stack{s};
+    piece[s] = int(pieces);
+    while (!stack.empty()) {
+      const std::uint32_t c = stack.back();
+      stack.pop_back();
+      for (gm::Dart d : I.cellDarts(c)) {
+        if (I.lcc.is_free<3>(d))
+          continue;
+        const std::uint32_t o = I.m.cellOf(I.lcc.alpha<3>(d));
+        if (piece[o] < 0) {
+          piece[o] = int(pieces);
+          stack.push_back(o);
+        }
+      }
+    }
+    ++pieces;
+  }
+  return pieces;
+}
+
+CutChange Cutter::exciseCells(const std::vector<std::uint32_t>& cells) {
+  Impl& I = *impl_;
+  CutChange change;
+  std::set<std::uint32_t> removed;
+  for (std::uint32_t c : cells)
+    if (c < I.m.cellAlive.size() && I.m.cellAlive[c])
+      removed.insert(c);
+  std::vector<std::uint32_t> touched;
+  // 1) Isolate: dissociate every face between a removed and a kept cell.
+  for (std::uint32_t c : removed)
+    for (const auto& face : I.facesOfCell(c)) {
+      if (I.lcc.is_free<3>(face[0]))
+        continue;
+      const std::uint32_t other = I.m.cellOf(I.lcc.alpha<3>(face[0]));
+      if (removed.count(other))
+        continue;
+      I.dissociateFace(face, change);
+      touched.push_back(other);
+    }
+  I.refresh(touched, change);
+  // 2) Delete: the particles and edges of the isolated region belong to it alone now.
+  std::vector<gm::Dart> doomed;
+  for (std::uint32_t c : removed) {
+    I.subtractContribution(c);
+    const std::vector<gm::Dart> darts = I.cellDarts(c);
+    doomed.insert(doomed.end(), darts.begin(), darts.end());
+    I.m.cellAlive[c] = 0;
+    I.m.cellVolume[c] = 0;
+    I.cellVertices[c].clear();
+    change.removedCells.push_back(c);
+  }
+  for (gm::Dart d : doomed) {
+    I.m.particleAlive[I.m.particleOf(d)] = 0;
+    I.m.edgeAlive[I.m.edgeOf(d)] = 0;
+  }
+  for (gm::Dart d : doomed)
+    if (!I.lcc.is_free<3>(d))
+      I.lcc.unlink_alpha<3>(d);
+  for (gm::Dart d : doomed)
+    I.lcc.erase_dart(d);
+  for (std::size_t p = 0; p < I.m.particleAlive.size(); ++p)
+    if (!I.m.particleAlive[p]) {
+      I.m.vertexAttr[p] = gm::VertexAttr{};
+      I.m.mass[p] = 0;
+    }
+  for (std::size_t e = 0; e < I.m.edgeAlive.size(); ++e)
+    if (!I.m.edgeAlive[e]) {
+      I.m.edgeAttr[e] = gm::EdgeAttr{};
+      I.m.edgeStiffness[e] = 0;
+    }
+  for (std::uint32_t c : removed)
+    I.m.cellAttr[c] = gm::VolumeAttr{};
+  return change;
+}
+
+} // namespace incise::engine
