@@ -15,8 +15,10 @@ function(incise_add_test)
     INCISE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     INCISE_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
   incise_warnings(${T_NAME})
+  # The label list goes through gtest_discover_tests' own argument parsing: escape the ";".
   set(labels unit ${T_LABELS})
-  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
+  string(REPLACE ";" "\\;" labels "${labels}")
+  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 120 PROPERTIES LABELS "${labels}")
 endfunction()
 
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/tmp)

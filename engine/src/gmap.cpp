@@ -499,6 +499,7 @@ bool TissueMap::cgalValid() const { return impl_->lcc.is_valid(); }
 std::size_t TissueMap::particleCount() const { return impl_->rest.size(); }
 std::size_t TissueMap::cellCount() const { return impl_->cellVolume.size(); }
 const std::vector<Material>& TissueMap::materials() const { return impl_->materials; }
+const std::vector<std::uint8_t>& TissueMap::cellTissues() const { return impl_->cellTissue; }
 
 double TissueMap::totalMass() const {
   double s = 0;

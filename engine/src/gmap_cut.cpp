@@ -938,6 +938,32 @@ std::size_t Cutter::cellCount() const { return impl_->m.cellAlive.size(); }
 bool Cutter::cellAlive(std::uint32_t c) const { return impl_->m.cellAlive[c] != 0; }
 Eigen::Vector3d Cutter::cellCentroid(std::uint32_t c) const { return impl_->centroidOf(c); }
 
+void Cutter::updateBody(BodyDef& b) const {
+  const Impl& I = *impl_;
+  const TissueMap::Impl& m = I.m;
+  b.restPositions = m.rest;
+  b.masses = m.mass;
+  b.cellVolumes = m.cellVolume;
+  b.cellTissue = m.cellTissue;
+  b.edgeStiffness = m.edgeStiffness;
+  b.cellOffsets.assign(1, 0);
+  b.cellParticles.clear();
+  for (const auto& vs : I.cellVertices) {
+    b.cellParticles.insert(b.cellParticles.end(), vs.begin(), vs.end());
+    b.cellOffsets.push_back(std::uint32_t(b.cellParticles.size()));
+  }
+  b.edges.resize(m.edgeAttr.size());
+  for (std::size_t e = 0; e < m.edgeAttr.size(); ++e) {
+    if (!m.edgeAlive[e]) {
+      b.edges[e] = {0, 0};
+      continue;
+    }
+    const auto d = m.edgeAttr[e]->dart();
+    const std::uint32_t a = m.particleOf(d), c = m.particleOf(I.lcc.alpha<0>(d));
+    b.edges[e] = {std::min(a, c), std::max(a, c)};
+  }
+}
+
 std::size_t Cutter::countPieces() const {
   const Impl& I = *impl_;
   const std::size_t n = I.m.cellAlive.size();

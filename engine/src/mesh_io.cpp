@@ -5,26 +5,11 @@
 #include <ostream>
 
 #include "incise/base/atomic_file.h"
+#include "incise/base/base64.h"
 #include "incise/base/error.h"
 
 namespace incise::engine {
 namespace {
-
-/// Base64 of a byte block, as VTK's "binary" inline format expects.
-std::string base64(const std::uint8_t* data, std::size_t n) {
-  static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((n + 2) / 3 * 4);
-  for (std::size_t i = 0; i < n; i += 3) {
-    const std::uint32_t b0 = data[i], b1 = i + 1 < n ? data[i + 1] : 0, b2 = i + 2 < n ? data[i + 2] : 0;
-    const std::uint32_t v = (b0 << 16) | (b1 << 8) | b2;
-    out += table[v >> 18 & 63];
-    out += table[v >> 12 & 63];
-    out += i + 1 < n ? table[v >> 6 & 63] : '=';
-    out += i + 2 < n ? table[v & 63] : '=';
-  }
-  return out;
-}
 
 /// One VTK DataArray in inline binary form: a UInt64 byte count, then the data, base64.
 template <class T>

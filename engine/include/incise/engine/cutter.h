@@ -77,6 +77,11 @@ public:
   }
   CutChange exciseCells(const std::vector<std::uint32_t>& cells);
 
+  /// Brings @p ioBody (made by TissueMap::body() earlier) up to date with the map after cuts,
+  /// without walking the darts: new particles appended, masses, cell lists, volumes and
+  /// edges refreshed from the cutter's own records.
+  void updateBody(BodyDef& ioBody) const;
+
   /// Connected pieces of tissue (cells joined through sewn faces).
   std::size_t countPieces() const;
   /// All swept triangles so far.

@@ -107,6 +107,8 @@ public:
   double totalCellVolume() const; ///< mm^3
   double totalEdgeStiffness() const;
   const std::vector<Material>& materials() const;
+  /// Tissue index of every cell (removed cells keep theirs).
+  const std::vector<std::uint8_t>& cellTissues() const;
 
   struct Impl;
   Impl& impl() { return *impl_; }

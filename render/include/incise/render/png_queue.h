@@ -43,10 +43,10 @@ private:
   std::size_t maxPending_;
   int level_;
   mutable std::mutex mutex_;
-  std::condition_variable wake_;   // worker: work arrived or stopping
-  std::condition_variable space_;  // producers: room in the queue or all done
+  std::condition_variable wake_;  // worker: work arrived or stopping
+  std::condition_variable space_; // producers: room in the queue or all done
   std::deque<std::pair<Image, std::string>> queue_;
-  std::size_t busy_ = 0;           // images taken by the worker and not yet written
+  std::size_t busy_ = 0; // images taken by the worker and not yet written
   bool stop_ = false;
   std::exception_ptr error_;
   std::thread worker_;

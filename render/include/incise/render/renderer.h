@@ -1,7 +1,8 @@
 // Off-screen rendering through EGL into RGB images. Takes plain arrays only.
 //
 // libEGL and libGL are loaded at run time (dlopen), so a program linked with this module runs
-// on a machine without them as long as it never creates a Renderer.
+// on a machine without them as long as it never creates a Renderer. The environment variable
+// INCISE_EGL_LIBRARY names another EGL library to load instead of libEGL.so.1.
 #pragma once
 
 #include <array>
@@ -13,51 +14,56 @@
 namespace incise::render {
 
 /// A triangle mesh to draw. positions: 3 floats per vertex (world mm); triangles: 3 indices
-/// each; triangleColorId: one entry per triangle selecting a colour from Scene::palette.
+/// each; triangleColorId: one entry per triangle selecting a colour from the palette
+/// (Renderer::setPalette; default 0 skin, 1 cut wall, 2 blade steel, 3 handle).
 /// normals are optional (3 floats per vertex); when empty they are computed with creases
 /// kept where the dihedral angle exceeds creaseAngleDeg.
+/// The arrays are borrowed: they must stay valid during the call that receives the view.
 struct MeshView {
-  const float* positions = nullptr;
-  std::size_t vertexCount = 0;
-  const std::uint32_t* triangles = nullptr;
-  std::size_t triangleCount = 0;
-  const std::uint8_t* triangleColorId = nullptr;
-  const float* normals = nullptr;
-  const float* scalar = nullptr;   ///< optional per-vertex value for the heat-map colour mode
+  const float* positions = nullptr;              ///< 3 floats per vertex, mm
+  std::size_t vertexCount = 0;                   ///< number of vertices
+  const std::uint32_t* triangles = nullptr;      ///< 3 vertex indices per triangle
+  std::size_t triangleCount = 0;                 ///< number of triangles
+  const std::uint8_t* triangleColorId = nullptr; ///< palette index per triangle; null = all 0
+  const float* normals = nullptr;                ///< optional unit normals, 3 floats per vertex
+  const float* scalar = nullptr; ///< optional per-vertex value for the heat-map colour mode
 };
 
 /// A polyline (planned incision, trajectory), drawn on top with depth test.
 struct Polyline {
-  std::vector<float> points; ///< 3 floats per point
-  std::array<float, 3> color{0, 0.6f, 1};
-  float widthPx = 3;
+  std::vector<float> points;              ///< 3 floats per point
+  std::array<float, 3> color{0, 0.6f, 1}; ///< RGB 0..1
+  float widthPx = 3;                      ///< line width in pixels (at least 1)
 };
 
+/// A perspective camera in world coordinates (mm).
 struct Camera {
-  std::array<float, 3> eye{0, -200, 150};
-  std::array<float, 3> target{0, 0, 0};
-  std::array<float, 3> up{0, 0, 1};
-  float fovYDeg = 35;
-  float nearMm = 1, farMm = 5000;
+  std::array<float, 3> eye{0, -200, 150}; ///< camera position, mm
+  std::array<float, 3> target{0, 0, 0};   ///< point shown at the image centre, mm
+  std::array<float, 3> up{0, 0, 1};       ///< world direction shown upwards (not along the view)
+  float fovYDeg = 35;                     ///< vertical field of view, degrees, (0, 180)
+  float nearMm = 1, farMm = 5000;         ///< clip distances from the eye, mm, 0 < near < far
 };
 
 /// Which EGL platform the Renderer opens.
 enum class EglPlatform {
-  Auto,        ///< Mesa surfaceless first, then the EGL device platform
+  Auto, ///< a hardware EGL device if one is listed, else Mesa surfaceless, else any device
   Surfaceless, ///< EGL_PLATFORM_SURFACELESS_MESA only (llvmpipe without a GPU)
   Device,      ///< EGL_PLATFORM_DEVICE_EXT only (first hardware device, else a software one)
 };
 
+/// Fixed for a Renderer's lifetime (the framebuffer is sized from them).
 struct RenderSettings {
-  int width = 1280, height = 720;                    ///< pixels, 1..16384
-  int samples = 4;                                   ///< MSAA samples, 0 or 1 = off
-  std::array<float, 3> background{0.08f, 0.09f, 0.11f};
-  std::array<float, 3> lightDir{-0.3f, -0.5f, 1.0f}; ///< towards the light, world
-  float creaseAngleDeg = 40;
-  bool heatMap = false;                              ///< colour by MeshView::scalar
-  float heatMin = 0, heatMax = 1;                    ///< scalar range for the heat map
-  bool colorBar = true;                              ///< draw the heat-map colour bar (corner)
-  EglPlatform platform = EglPlatform::Auto;          ///< EGL platform to open
+  int width = 1280, height = 720;                       ///< pixels, 1..16384
+  int samples = 4;                                      ///< MSAA samples, 0 or 1 = off
+  std::array<float, 3> background{0.08f, 0.09f, 0.11f}; ///< clear colour, RGB 0..1
+  std::array<float, 3> lightDir{-0.3f, -0.5f, 1.0f};    ///< towards the light, world
+  float creaseAngleDeg = 40;      ///< degrees; sharper edges keep flat shading on each side
+  bool heatMap = false;           ///< colour by MeshView::scalar (meshes without keep palette)
+  float heatMin = 0, heatMax = 1; ///< scalar range for the heat map
+  bool colorBar = true;           ///< draw the heat-map colour bar (corner)
+  EglPlatform platform = EglPlatform::Auto; ///< EGL platform to open
+  bool preferGles = false; ///< OpenGL ES 3 even where OpenGL 3.3 core exists (tests, embedded)
 };
 
 /// Checks @p settings at the API boundary. Throws incise::InputError naming the field, the
@@ -77,17 +83,24 @@ struct Image {
 /// One off-screen GL context with its framebuffer. Not thread-safe; one per thread.
 class Renderer {
 public:
-  /// Creates the EGL context (surfaceless Mesa, else EGL device). Throws std::runtime_error
-  /// naming the missing library and the Debian packages that provide it.
+  /// Validates @p settings (incise::InputError), then creates the EGL context (surfaceless
+  /// Mesa, else EGL device; OpenGL 3.3 core, else OpenGL ES 3) and the framebuffer (MSAA
+  /// samples clamped to GL_MAX_SAMPLES). Throws std::runtime_error naming the missing library
+  /// and the Debian packages that provide it.
   explicit Renderer(const RenderSettings& settings);
   ~Renderer();
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;
 
-  /// Palette for MeshView::triangleColorId (RGB 0..1).
+  /// Palette for MeshView::triangleColorId (RGB 0..1, at most 256 entries). Ids past the end
+  /// are drawn light grey. Until called: 0 skin, 1 cut wall, 2 blade steel, 3 handle.
+  /// Re-uploads only the colour attribute of the current mesh.
   void setPalette(const std::vector<std::array<float, 3>>& palette);
 
-  /// Uploads the mesh topology (call again after a topology change).
+  /// Uploads the mesh topology (call again after a topology change): vertices are split where
+  /// two triangles meet at more than creaseAngleDeg or differ in colour id; which edges are
+  /// creases is decided here, from the positions at hand, and kept by updatePositions.
+  /// Throws std::invalid_argument for a triangle index out of range.
   void setMesh(const MeshView& mesh);
   /// Uploads new vertex positions only (same vertex count as the last setMesh). Normals are
   /// recomputed on the CPU with the crease split decided at setMesh, unless @p normals
@@ -127,10 +140,10 @@ Image readPng(const std::string& path);
 
 /// How two images differ, for golden-image tests.
 struct ImageDiff {
-  bool sameSize = false;         ///< false: the other fields are meaningless
-  std::size_t differing = 0;     ///< pixels whose largest channel difference exceeds tolerance
-  double fraction = 1;           ///< differing / pixel count
-  int maxDifference = 0;         ///< largest channel difference (0..255)
+  bool sameSize = false;     ///< false: the other fields are meaningless
+  std::size_t differing = 0; ///< pixels whose largest channel difference exceeds tolerance
+  double fraction = 1;       ///< differing / pixel count
+  int maxDifference = 0;     ///< largest channel difference (0..255)
 };
 
 /// Compares @p a and @p b pixel by pixel; a pixel differs when one of its channels differs by

@@ -4,6 +4,12 @@
 //                      epidermis/dermis (+40 HU), subcutaneous fat (-100 HU), muscle (+50 HU),
 //                      a contrast-filled vessel (+300 HU) below the fat, air -1000 HU, noise.
 //                      keys: spacing (mm, 0.5), noise (HU sd, 10), seed (1)
+//                      Geometry (world mm): the pad spans x -40..40, y -30..30, z -25..0 with
+//                      its top (the skin surface) at z = 0; skin depth 0..2 mm, fat 2..8 mm,
+//                      muscle 8..25 mm; the vessel runs along x at y = 0, z = -10.5, radius 2
+//                      (its top 0.5 mm below the fat). 5 mm of air surround the pad. Edges are
+//                      blurred by a gaussian of half a voxel (partial volume); the noise is
+//                      gaussian, a pure function of (seed, voxel index).
 //   phantom:sphere     a ball, 1000 inside and 0 outside with a linear ramp 4 voxels wide
 //                      across the surface, so iso 500 lies exactly on it (no noise):
 //                      keys radius (mm, 20), spacing (mm, 1)

@@ -3,6 +3,20 @@
 // Index space is the file's voxel lattice (i fastest, then j, then k). The grid's transform
 // maps index coordinates to scanner world coordinates in millimetres, orientation and shear
 // included. Voxel values are HU for CT (after rescale slope/intercept) or raw scanner units.
+//
+// World frame: NIfTI's RAS+ "scanner" frame in millimetres: +x towards the patient's right,
+// +y anterior, +z superior (nifti1.h). Each format maps into it as follows:
+//   - NIfTI: the file's sform (sform_code > 0), else qform (qform_code > 0), else pixdim on
+//     the axes; kept as is (a qform/sform disagreement is a warning, the sform wins).
+//   - DICOM, MetaImage (ITK) and NRRD "left-posterior-superior": LPS, converted to RAS by
+//     negating x and y. NRRD "left-anterior-superior" negates x; "3D-left-handed" negates y
+//     (a mirror); "right-anterior-superior", "scanner-xyz" and "3D-right-handed" are kept.
+// The grid's transform is an AffineMap of the full 4x4 matrix (shear such as a gantry tilt
+// is kept), so grid->transform().indexToWorld(ijk) == VolumeInfo::indexToWorld * ijk.
+//
+// Background: the smallest finite value in the volume (air for CT, usually 0 for MR); only
+// voxels that differ from it are active. NaN/Inf voxels are counted in nonFiniteVoxels, set
+// to the background and reported in warnings.
 #pragma once
 
 #include <array>
@@ -44,11 +58,17 @@ struct ReadOptions {
 
 /// Reads a volume from a file, a DICOM directory or a built-in phantom spec ("phantom:...").
 /// The format comes from the extension (.nii, .nii.gz, .mha, .mhd, .nrrd, .nhdr, .vdb) or,
-/// for a directory, DICOM. Throws incise::InputError naming the file, the problem and the fix.
+/// for a directory, DICOM (".dcm" or a "DICM" marker: a single DICOM file, one slice or a
+/// multi-frame image). "folder?series=UID" picks one series when a folder holds several
+/// (otherwise the largest is read and the others are listed in a warning).
+/// Throws incise::InputError naming the file, the problem and the fix.
 Volume readVolume(const std::string& pathOrSpec, const ReadOptions& options = {});
 
 /// Writes a volume as an OpenVDB file (grid plus metadata so readVolume restores VolumeInfo).
-/// The file appears atomically (temporary name, then rename).
+/// The file appears atomically (temporary name, then rename). VolumeInfo is stored as JSON in
+/// the grid metadata "incise_volume_info"; reading it back restores every field as written
+/// (source and format name the original volume). A VDB file without that metadata is read as
+/// format "vdb", with index (0,0,0) at the corner of its active bounding box.
 void writeVdb(const Volume& volume, const std::string& path);
 
 } // namespace incise::volumes

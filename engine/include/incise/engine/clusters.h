@@ -1,0 +1,91 @@
+// Clusters for clustered shape matching: overlapping groups of cells, seeded evenly over
+// the body. A cluster only ever holds cells of one tissue that are connected through shared
+// particles, so a cut (which un-shares particles) can never be bridged by a cluster.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "incise/engine/body.h"
+
+namespace incise::engine {
+
+/// How clusters are seeded. Either field may be left at 0 to derive it.
+struct ClusterOptions {
+  /// Target number of clusters; 0: derived from `radius` (one seed per radius^3 of volume).
+  std::size_t count = 0;
+  /// Cluster radius, mm: a cluster holds the connected cells whose centroids lie within this
+  /// distance of its seed cell's centroid. 0: the seed spacing when `count` is set, else
+  /// 2 cell sizes. Must be at least one cell size (InputError otherwise).
+  double radius = 0.0;
+  /// A cluster whose rest moment matrix has smallest/largest eigenvalue below this ratio is
+  /// degenerate (coplanar or collinear particles): it cannot define a rotation.
+  double degenerateRatio = 1e-6;
+};
+
+/// Cell adjacency through shared particles, CSR: the neighbours of cell c are
+/// neighbours[offsets[c] .. offsets[c+1]), sorted, without c itself.
+struct CellGraph {
+  std::vector<std::uint32_t> offsets{0}; ///< size cells + 1
+  std::vector<std::uint32_t> neighbours; ///< cell ids
+};
+
+/// Which cells each cluster holds.
+struct ClusterLayout {
+  std::vector<std::vector<std::uint32_t>> cells; ///< per cluster, sorted cell ids
+  std::vector<std::uint32_t> seedCell;           ///< per cluster, the cell it was grown from
+  double radius = 0.0;                           ///< the radius used, mm
+};
+
+/// Builds the cell adjacency graph of a body (cells sharing at least one particle).
+/// @param[in] body the body
+/// @return the graph, one row per cell
+CellGraph buildCellGraph(const BodyDef& body);
+
+/// Centroid (mean of its particles' rest positions) of every cell, mm.
+std::vector<Eigen::Vector3d> cellCentroids(const BodyDef& body);
+
+/// A typical cell size: the cube root of the mean cell volume (mm), or the mean edge length
+/// when volumes are missing.
+double characteristicCellSize(const BodyDef& body);
+
+/// Seeds clusters on a regular grid (spacing from count or radius) and grows each from the
+/// cell nearest its grid point, through the graph, over same-tissue cells within the radius.
+/// Cells still uncovered afterwards seed further clusters in id order. Deterministic.
+/// @param[in] body    the body
+/// @param[in] graph   its cell graph (buildCellGraph)
+/// @param[in] options count / radius; throws InputError when the radius is below a cell size
+/// @return one cell list per cluster, covering every cell
+ClusterLayout seedClusters(const BodyDef& body, const CellGraph& graph,
+                           const ClusterOptions& options);
+
+/// Grows one cluster from `seed` over connected cells of the seed's tissue whose centroid
+/// (taken from `centroids`, any space) lies within `radius` of the seed's centroid.
+/// @return sorted cell ids, containing `seed`
+std::vector<std::uint32_t> growCluster(const BodyDef& body, const CellGraph& graph,
+                                       const std::vector<Eigen::Vector3d>& centroids,
+                                       std::uint32_t seed, double radius);
+
+/// Splits a set of cells into its connected pieces (through `graph`).
+/// @param[in] cells sorted cell ids
+/// @return the pieces, each sorted, ordered by their smallest cell id
+std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::uint32_t>& cells,
+                                                        const CellGraph& graph);
+
+/// The sorted, unique particles used by a set of cells.
+std::vector<std::uint32_t> cellsParticles(const BodyDef& body,
+                                          const std::vector<std::uint32_t>& cells);
+
+/// True when the particles cannot define a rotation: fewer than 4 of them, or their
+/// (unweighted) moment matrix has smallest/largest eigenvalue below `ratio` (coplanar,
+/// collinear, coincident).
+bool isDegenerateParticleSet(const std::vector<Eigen::Vector3d>& positions,
+                             const std::vector<std::uint32_t>& particles, double ratio);
+
+/// The same test on a list of points.
+bool isDegeneratePointSet(const std::vector<Eigen::Vector3d>& points, double ratio);
+
+} // namespace incise::engine

@@ -1,0 +1,300 @@
+// Elastoplastic solver: clustered shape matching with plasticity (Jones 2016), reclustering
+// (Falkenstein 2017) and MLS strain, over the flat BodyDef arrays.
+//
+// One substep of length h = dt / substeps:
+//   v += h g (gravity), x* = x + h v                      (free flight)
+//   repeat `iterations` times:
+//     per cluster c:  F = A_pq A_qq^-1, Fe = F Fp^-1, R = polar(Fe) (reflection fixed),
+//                     goal g_ic = R Fp q_ic + x_c
+//     per particle:   x* += sum_c w_ic alpha_c (g_ic - x*)
+//   v = (x* - x) / h, x = x*                              (so v gained alpha (g - x)/h + h g)
+//   damping: v += d (v_rigid - v), v_rigid the cluster's rigid (linear + angular) velocity
+//   plasticity per cluster (only when some tissue is plastic; Material::creep is the flow
+//   fraction per substep)
+// Pinned particles follow their targets (linearly over the substeps) and take no goal; in
+// the fits they weigh pinnedMassScale times their mass, so the clusters holding them follow.
+// Clusters are single-tissue; alpha, damping and plasticity come from that tissue. Partition
+// weights are uniform (1 / number of the particle's clusters), scaled by each cluster's fade
+// while a reclustering fades one cluster out and its replacement in.
+//
+// Determinism: every parallel loop writes only its own cluster's or particle's data and sums
+// in a fixed order (per-particle sums in cluster order, reductions in fixed blocks), so the
+// state is bit-identical for any thread count.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "incise/engine/body.h"
+#include "incise/engine/clusters.h"
+#include "incise/engine/mls.h"
+
+namespace incise::engine {
+
+/// What a topology change (a cut, an excision) did to the body; passed with the updated
+/// BodyDef to Solver::applyTopologyChange.
+///
+/// Particle ids are stable: particles 0..oldCount-1 keep their ids, and the particles
+/// appended at the end of the updated body are listed here with the particle each was split
+/// from (it copies that particle's position and velocity, and its pin and pin target).
+/// Particles are never removed; one left in no cell has no cluster and falls as a loose
+/// particle.
+/// Cell ids: by default cell c of the previous body is cell c of the updated body (removed
+/// cells may stay as empty cells or be dropped from the end); give `cellRemap` when ids move.
+struct TopologyChange {
+  /// For each appended particle (updated id oldParticleCount + k), its source particle id.
+  std::vector<std::uint32_t> newParticleSources;
+  /// Cells of the updated body whose particle list changed (ids in the updated body).
+  std::vector<std::uint32_t> changedCells;
+  /// Cells of the previous body that no longer exist (ids in the previous body).
+  std::vector<std::uint32_t> removedCells;
+  /// Cells appended by the change (updated ids past the kept cells), each with its source
+  /// cell in the previous body: they join the source's clusters. Pairs {updated id, source}.
+  std::vector<std::array<std::uint32_t, 2>> newCells;
+  /// Optional map previous cell id -> updated cell id (kRemovedCell for removed cells).
+  /// Empty: identity for every cell not in removedCells.
+  std::vector<std::uint32_t> cellRemap;
+  static constexpr std::uint32_t kRemovedCell = 0xffffffffu;
+};
+
+/// What the last applyTopologyChange did to the clusters.
+struct TopologyStats {
+  std::size_t clustersTouched = 0; ///< clusters holding a changed or removed cell
+  std::size_t clustersSplit = 0;   ///< of those, clusters that fell apart into pieces
+  std::size_t piecesMerged = 0;    ///< pieces too small or degenerate, merged into a neighbour
+  std::size_t piecesDropped = 0;   ///< such pieces with no neighbour cluster, dropped
+  std::size_t looseParticles = 0;  ///< particles now in no cluster (gravity only)
+};
+
+/// Numerical trouble, counted (cumulative since construction unless stated).
+struct StabilityCounters {
+  std::size_t nanCount = 0;           ///< particles found non-finite and reset to their last good position
+  std::size_t invertedClusters = 0;   ///< cluster fits with det F < 0 (reflection fixed), summed over passes
+  std::size_t degenerateClusters = 0; ///< clusters/pieces that could not define a rotation (merged, dropped or fitted by pseudo-inverse)
+  std::size_t pseudoInverseClamps = 0;///< eigenvalues clamped in cluster A_qq and MLS moment pseudo-inverses
+  std::size_t speedLimitHits = 0;     ///< particle substeps whose speed was clamped to the limit
+  std::size_t stepsRerun = 0;         ///< steps re-run with half dt after too many NaNs
+  std::size_t reclusterings = 0;      ///< clusters replaced by reclustering
+  double maxSpeed = 0.0;              ///< largest particle speed seen at the end of a step, mm/s
+  double kineticEnergy = 0.0;         ///< at the end of the last step, g mm^2/s^2 (1e-9 J)
+  double energyDrift = 0.0;           ///< (kinetic + gravitational) now minus at construction, g mm^2/s^2; pins and cuts do work
+  bool plasticStageRan = false;       ///< whether the last step ran the plasticity stage
+};
+
+/// Solver settings. Units: mm, s, g.
+struct SolverOptions {
+  double dt = 1.0 / 60.0;                            ///< step length, s (> 0)
+  int substeps = 1;                                  ///< substeps per step (>= 1)
+  int iterations = 2;                                ///< shape-matching passes per substep (>= 1)
+  Eigen::Vector3d gravity{0.0, 0.0, -9810.0};        ///< mm/s^2
+  ClusterOptions clusters;                           ///< cluster seeding
+  MlsOptions mls;                                    ///< MLS strain settings
+  double aqqClampRatio = 1e-8;                       ///< relative eigenvalue clamp of A_qq's pseudo-inverse
+  double speedLimit = 0.0;                           ///< mm/s; 0: the larger of the body's bounding-box diagonal per substep and 2e4 mm/s
+  double nanRerunFraction = 0.01;                    ///< more NaN particles than this fraction (or than 16) re-runs the step with half dt
+  double reclusterCondition = 2.0;                   ///< cond(Fp) above which a cluster is replaced (> 1)
+  int reclusterFadeSteps = 30;                       ///< steps over which the old cluster fades out and the new one in (>= 1)
+  double dampingReferenceDt = 1.0 / 60.0;            ///< s: Material::damping is the fraction of non-rigid velocity removed per this time
+  double pinnedMassScale = 1e3;                      ///< weight of a pinned particle in cluster fits, times its mass (>= 1): pins act as heavy
+};
+
+/// Clustered shape matching solver for one body. Construction validates the body and options
+/// (InputError with the field and the fix); step() advances by options.dt.
+class Solver {
+public:
+  /// Validates `body` (sizes, masses > 0, ids in range, materials in range) and `options`,
+  /// seeds clusters and precomputes rest data. Positions start at the rest positions.
+  /// @throws InputError on any invalid value
+  Solver(const BodyDef& body, const SolverOptions& options = SolverOptions{});
+
+  /// Advances one step of options.dt. A particle that goes NaN is reset to its last good
+  /// position (counted); if more than nanRerunFraction of them do, the step is re-run from
+  /// its start with half the substep length; if that fails too, throws UnstableError naming
+  /// the step, the cluster and the reason.
+  void step();
+
+  /// Pins particles (replaces the previous set). Their targets start at their current
+  /// positions. An empty list unpins all and adds a warning; pinning every particle throws
+  /// InputError; an id out of range throws InputError.
+  void setPinned(const std::vector<std::uint32_t>& particles);
+  /// Targets for the pinned particles at the end of the next step (same order as setPinned),
+  /// mm. The pins move linearly over the substeps. @throws InputError on size mismatch or NaN.
+  void setPinnedTargets(const std::vector<Eigen::Vector3d>& targets);
+  /// A callback called at the start of every step with the time at the step's end (s) and the
+  /// targets to fill (pre-filled with the current targets, same order as setPinned).
+  using PinCallback = std::function<void(double endTime, std::vector<Eigen::Vector3d>& ioTargets)>;
+  void setPinCallback(PinCallback callback);
+
+  /// Replaces the material of one tissue mid-run (validated like the body's). A prestrain
+  /// change rebuilds the rest offsets of that tissue's clusters.
+  void setMaterial(std::size_t tissue, const Material& material);
+
+  /// Overwrites positions and velocities (mm, mm/s; one per particle), e.g. to start from a
+  /// deformed shape. Non-finite values are caught by the NaN guard of the next step.
+  void setState(const std::vector<Eigen::Vector3d>& positions,
+                const std::vector<Eigen::Vector3d>& velocities);
+
+  /// Takes a cut or excision: `updated` is the new body, `change` says what changed (see
+  /// TopologyChange). Only clusters touching changed or removed cells are rebuilt: each splits
+  /// into its connected pieces; pieces with fewer than 4 particles or coplanar/collinear ones
+  /// are merged into a neighbour cluster or dropped. Weights are renormalised.
+  /// @throws InputError when `updated` is invalid or inconsistent with `change`
+  void applyTopologyChange(const BodyDef& updated, const TopologyChange& change);
+
+  /// Starts replacing cluster `cluster` now (finishing a fade in progress first); for tests
+  /// and benchmarks. Reclustering normally starts by itself when cond(Fp) exceeds the limit.
+  void forceRecluster(std::size_t cluster);
+
+  // --- accessors ---------------------------------------------------------------------
+  const std::vector<Eigen::Vector3d>& positions() const { return x_; }   ///< mm
+  const std::vector<Eigen::Vector3d>& velocities() const { return v_; }  ///< mm/s
+  const BodyDef& body() const { return body_; }
+  /// Green strain magnitude per particle from MLS (computed on call, parallel).
+  std::vector<double> strain() const;
+  /// MLS deformation gradient per particle (computed on call).
+  std::vector<Eigen::Matrix3d> deformationGradients() const;
+  const StabilityCounters& counters() const { return counters_; }
+  const TopologyStats& lastTopologyStats() const { return topoStats_; }
+  /// Warnings collected so far (pins that pin nothing, clusters dropped at construction...).
+  const std::vector<std::string>& warnings() const { return warnings_; }
+  std::size_t clusterCount() const { return clusters_.size(); }
+  /// Cells of cluster c, sorted.
+  const std::vector<std::uint32_t>& clusterCells(std::size_t c) const { return clusters_[c].cells; }
+  /// Particles of cluster c, sorted.
+  const std::vector<std::uint32_t>& clusterParticles(std::size_t c) const { return clusters_[c].particles; }
+  /// Plastic deformation of cluster c.
+  const Eigen::Matrix3d& clusterPlastic(std::size_t c) const { return clusters_[c].Fp; }
+  /// Total particle-cluster memberships (the work per solver pass).
+  std::size_t membershipCount() const;
+  /// Passes over the memberships per step: per substep, a fit and a goal pass per iteration
+  /// plus a cluster and a particle pass for damping: substeps * (2 * iterations + 2).
+  std::size_t passesPerStep() const;
+  /// The cluster radius in use, mm.
+  double clusterRadius() const { return radius_; }
+  /// The speed limit in use, mm/s.
+  double speedLimit() const { return speedLimit_; }
+  double time() const { return time_; }             ///< s
+  std::size_t stepIndex() const { return stepIndex_; }
+  const SolverOptions& options() const { return options_; }
+  /// FNV-1a hash of positions, velocities and cluster plastic states (bitwise), for
+  /// determinism checks.
+  std::uint64_t stateHash() const;
+
+private:
+  struct Cluster {
+    std::vector<std::uint32_t> cells;      // sorted
+    std::vector<std::uint32_t> particles;  // sorted
+    std::vector<Eigen::Vector3d> q;        // rest offsets from the centre, prestrained
+    std::vector<Eigen::Vector3d> restPos;  // rest (or embedded) position per member, mm
+    std::uint32_t seedCell = 0;
+    std::uint8_t tissue = 0;
+    double mass = 0.0;
+    Eigen::Vector3d restCentre = Eigen::Vector3d::Zero();
+    Eigen::Vector3d sumMq = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d aqqInv = Eigen::Matrix3d::Identity();
+    Eigen::Matrix3d Fp = Eigen::Matrix3d::Identity();
+    Eigen::Matrix3d FpInv = Eigen::Matrix3d::Identity();
+    double hardening = 0.0;
+    double condFp = 1.0;
+    double fade = 1.0;      // weight factor while reclustering
+    bool degenerate = false;
+    // results of the last pass
+    Eigen::Matrix3d T = Eigen::Matrix3d::Identity(); // R Fp
+    Eigen::Vector3d xc = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d sigma = Eigen::Vector3d::Ones(); // singular values of Fe, sign-fixed
+    Eigen::Matrix3d V = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d vc = Eigen::Vector3d::Zero();
+    Eigen::Vector3d omega = Eigen::Vector3d::Zero();
+    Eigen::Vector3d dampCentre = Eigen::Vector3d::Zero();
+    bool fitOk = false, inverted = false, dampOk = false;
+  };
+  // Compact per-cluster results read by the particle passes (kept apart from Cluster so the
+  // gathers touch a small, cache-resident array).
+  struct Pose {
+    Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d xc = Eigen::Vector3d::Zero();
+    double alpha = 0.0; // stiffness, 0 when the fit failed
+    Eigen::Vector3d vc = Eigen::Vector3d::Zero(), omega = Eigen::Vector3d::Zero();
+    Eigen::Vector3d dampCentre = Eigen::Vector3d::Zero();
+    double damp = 0.0;  // damping fraction this substep, 0 when not available
+  };
+  using RestLookup = std::function<Eigen::Vector3d(std::uint32_t)>;
+
+  void validateBody(const BodyDef& body) const;
+  void buildClustersFromLayout(const ClusterLayout& layout);
+  void finishCluster(Cluster& c, const RestLookup& restOf);
+  std::size_t mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
+                                    std::size_t* outDropped);
+  void rebuildMemberships();
+  void patchMemberships(std::int64_t removed, bool appended,
+                        const std::vector<std::uint32_t>& renormalise);
+  void normaliseParticle(std::size_t p);
+  void renormaliseWeights(const std::vector<std::uint32_t>& particles);
+  bool runSubsteps(int substeps, double h, std::string* outReason);
+  void fitClusters();
+  void applyGoals();
+  void damp(double h);
+  void plasticity();
+  void advanceReclustering();
+  void finishRecluster();
+  void startRecluster(std::size_t c);
+  double potentialEnergy() const;
+  double kineticEnergy() const;
+  void computeDerived();
+  void updateFitMasses(const std::vector<std::uint8_t>& previousPinned);
+
+  BodyDef body_;
+  SolverOptions options_;
+  CellGraph graph_;
+  MlsModel mls_;
+  std::vector<Cluster> clusters_;
+  // particle-major membership CSR, sorted by cluster: entries (cluster, member index)
+  std::vector<std::uint32_t> memOffsets_{0};
+  std::vector<std::uint32_t> memCluster_;
+  std::vector<std::uint32_t> memLocal_;
+  std::vector<double> memWeight_;
+  std::vector<Eigen::Vector3d> memQ_; // rest offset of each membership, particle-major
+  std::vector<Pose> poses_;
+  std::vector<std::uint32_t> spareCluster_, spareLocal_; // buffers reused by patchMemberships
+  std::vector<Eigen::Vector3d> spareQ_;
+  std::vector<double> spareWeight_;
+
+  std::vector<Eigen::Vector3d> x_, v_, xPrev_, lastGood_;
+  std::vector<Eigen::Vector3d> savedX_, savedV_; // state at the start of the step, for a re-run
+  std::vector<double> fitMass_; // mass in the fits: pinned particles weigh more
+  std::vector<std::uint8_t> pinnedFlag_;
+  std::vector<std::uint32_t> pinned_;
+  std::vector<Eigen::Vector3d> pinStart_, pinTarget_;
+  PinCallback pinCallback_;
+
+  StabilityCounters counters_;
+  TopologyStats topoStats_;
+  std::vector<std::string> warnings_;
+  double radius_ = 0.0;
+  double speedLimit_ = 0.0;
+  double energy0_ = 0.0;
+  double time_ = 0.0;
+  std::size_t stepIndex_ = 0;
+  bool anyPlastic_ = false;
+  int reclusterOld_ = -1, reclusterNew_ = -1; // clusters fading out / in, -1 when none
+};
+
+/// Runs a copy of `body` for `steps` steps with `options` (iterations, substeps as given)
+/// and returns every particle's displacement from rest, mm: compare coarse settings against
+/// a fine reference.
+/// @param[in] body     the body
+/// @param[in] options  solver settings
+/// @param[in] steps    number of steps
+/// @param[in] pinned   particles held at rest (may be empty)
+std::vector<Eigen::Vector3d> runDisplacements(const BodyDef& body, const SolverOptions& options,
+                                              std::size_t steps,
+                                              const std::vector<std::uint32_t>& pinned);
+
+} // namespace incise::engine

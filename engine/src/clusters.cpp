@@ -1,0 +1,241 @@
+#include "incise/engine/clusters.h"
+
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <limits>
+#include <sstream>
+
+#include <Eigen/Eigenvalues>
+
+#include "incise/base/error.h"
+
+namespace incise::engine {
+
+CellGraph buildCellGraph(const BodyDef& body) {
+  const std::size_t nc = body.cellCount(), np = body.particleCount();
+  // particle -> cells CSR
+  std::vector<std::uint32_t> pOff(np + 1, 0);
+  for (std::uint32_t p : body.cellParticles) ++pOff[p + 1];
+  for (std::size_t p = 0; p < np; ++p) pOff[p + 1] += pOff[p];
+  std::vector<std::uint32_t> pCells(pOff.back());
+  std::vector<std::uint32_t> fill(pOff.begin(), pOff.end() - 1);
+  for (std::size_t c = 0; c < nc; ++c)
+    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
+      pCells[fill[body.cellParticles[k]]++] = static_cast<std::uint32_t>(c);
+  CellGraph g;
+  g.offsets.assign(1, 0);
+  std::vector<std::uint32_t> row;
+  for (std::size_t c = 0; c < nc; ++c) {
+    row.clear();
+    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k) {
+      const std::uint32_t p = body.cellParticles[k];
+      for (std::uint32_t t = pOff[p]; t < pOff[p + 1]; ++t)
+        if (pCells[t] != c) row.push_back(pCells[t]);
+    }
+    std::sort(row.begin(), row.end());
+    row.erase(std::unique(row.begin(), row.end()), row.end());
+    g.neighbours.insert(g.neighbours.end(), row.begin(), row.end());
+    g.offsets.push_back(static_cast<std::uint32_t>(g.neighbours.size()));
+  }
+  return g;
+}
+
+std::vector<Eigen::Vector3d> cellCentroids(const BodyDef& body) {
+  std::vector<Eigen::Vector3d> out(body.cellCount(), Eigen::Vector3d::Zero());
+  for (std::size_t c = 0; c < body.cellCount(); ++c) {
+    const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
+    for (std::uint32_t k = b; k < e; ++k) out[c] += body.restPositions[body.cellParticles[k]];
+    if (e > b) out[c] /= static_cast<double>(e - b);
+  }
+  return out;
+}
+
+double characteristicCellSize(const BodyDef& body) {
+  double vol = 0.0;
+  std::size_t n = 0;
+  for (std::size_t c = 0; c < body.cellCount(); ++c)
+    if (c < body.cellVolumes.size() && body.cellVolumes[c] > 0.0) {
+      vol += body.cellVolumes[c];
+      ++n;
+    }
+  if (n > 0) return std::cbrt(vol / static_cast<double>(n));
+  double len = 0.0;
+  for (const auto& e : body.edges) len += (body.restPositions[e[0]] - body.restPositions[e[1]]).norm();
+  return body.edges.empty() ? 1.0 : len / static_cast<double>(body.edges.size());
+}
+
+std::vector<std::uint32_t> growCluster(const BodyDef& body, const CellGraph& graph,
+                                       const std::vector<Eigen::Vector3d>& centroids,
+                                       std::uint32_t seed, double radius) {
+  // Breadth-first over the graph so the cluster stays connected. The visited marks live in
+  // a per-thread array sized to the cells and are cleared after use, so growing one cluster
+  // costs its neighbourhood, not the body.
+  thread_local std::vector<std::uint8_t> mark;
+  if (mark.size() < body.cellCount()) mark.assign(body.cellCount(), 0);
+  std::vector<std::uint32_t> out{seed};
+  std::deque<std::uint32_t> queue{seed};
+  const std::uint8_t tissue = body.cellTissue[seed];
+  const double r2 = radius * radius;
+  std::vector<std::uint32_t> visited{seed};
+  mark[seed] = 1;
+  struct Clear {
+    std::vector<std::uint8_t>& mark;
+    std::vector<std::uint32_t>& visited;
+    ~Clear() {
+      for (std::uint32_t c : visited) mark[c] = 0;
+    }
+  } clear{mark, visited};
+  while (!queue.empty()) {
+    const std::uint32_t c = queue.front();
+    queue.pop_front();
+    for (std::uint32_t t = graph.offsets[c]; t < graph.offsets[c + 1]; ++t) {
+      const std::uint32_t n = graph.neighbours[t];
+      if (mark[n]) continue;
+      mark[n] = 1;
+      visited.push_back(n);
+      if (body.cellTissue[n] != tissue) continue;
+      if ((centroids[n] - centroids[seed]).squaredNorm() > r2) continue;
+      out.push_back(n);
+      queue.push_back(n);
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+ClusterLayout seedClusters(const BodyDef& body, const CellGraph& graph,
+                           const ClusterOptions& options) {
+  ClusterLayout layout;
+  const std::size_t nc = body.cellCount();
+  if (nc == 0) return layout;
+  const double cell = characteristicCellSize(body);
+  const auto centroids = cellCentroids(body);
+  Eigen::Vector3d lo = centroids[0], hi = centroids[0];
+  for (const auto& c : centroids) {
+    lo = lo.cwiseMin(c);
+    hi = hi.cwiseMax(c);
+  }
+  double volume = 0.0;
+  for (std::size_t c = 0; c < nc; ++c)
+    volume += c < body.cellVolumes.size() ? body.cellVolumes[c] : cell * cell * cell;
+  double spacing = 0.0;
+  if (options.count > 0) spacing = std::cbrt(volume / static_cast<double>(options.count));
+  double radius = options.radius;
+  if (radius < 0.0 || !std::isfinite(radius))
+    throw InputError("solver options: clusters.radius must be a finite value >= 0 mm (0 derives it)");
+  if (radius == 0.0) radius = spacing > 0.0 ? std::max(spacing, cell) : 2.0 * cell;
+  if (radius < cell * (1.0 - 1e-9)) {
+    std::ostringstream s;
+    s << "solver options: clusters.radius " << radius << " mm is smaller than a cell (" << cell
+      << " mm); use at least one cell size or 0 to derive it";
+    throw InputError(s.str());
+  }
+  if (spacing == 0.0) spacing = radius;
+  layout.radius = radius;
+
+  // Grid seeding: one seed per occupied grid bin, the cell nearest the bin centre.
+  const Eigen::Vector3d ext = hi - lo;
+  std::array<long, 3> n{};
+  for (int a = 0; a < 3; ++a) n[a] = std::max<long>(1, std::lround(std::ceil(ext[a] / spacing + 1e-9)));
+  const std::size_t bins = static_cast<std::size_t>(n[0] * n[1] * n[2]);
+  std::vector<std::uint32_t> best(bins, std::numeric_limits<std::uint32_t>::max());
+  std::vector<double> bestD(bins, std::numeric_limits<double>::infinity());
+  for (std::size_t c = 0; c < nc; ++c) {
+    if (body.cellOffsets[c + 1] == body.cellOffsets[c]) continue;
+    std::array<long, 3> b{};
+    for (int a = 0; a < 3; ++a)
+      b[a] = std::clamp<long>(static_cast<long>((centroids[c][a] - lo[a]) / spacing), 0, n[a] - 1);
+    const std::size_t bin = static_cast<std::size_t>(b[0] + n[0] * (b[1] + n[1] * b[2]));
+    Eigen::Vector3d centre = lo + spacing * Eigen::Vector3d(b[0] + 0.5, b[1] + 0.5, b[2] + 0.5);
+    for (int a = 0; a < 3; ++a)
+      if (n[a] == 1) centre[a] = 0.5 * (lo[a] + hi[a]);
+    const double d = (centroids[c] - centre).squaredNorm();
+    if (d < bestD[bin]) {
+      bestD[bin] = d;
+      best[bin] = static_cast<std::uint32_t>(c);
+    }
+  }
+  std::vector<std::uint8_t> covered(nc, 0);
+  auto add = [&](std::uint32_t seed) {
+    auto cells = growCluster(body, graph, centroids, seed, radius);
+    for (std::uint32_t c : cells) covered[c] = 1;
+    layout.cells.push_back(std::move(cells));
+    layout.seedCell.push_back(seed);
+  };
+  for (std::size_t bin = 0; bin < bins; ++bin)
+    if (best[bin] != std::numeric_limits<std::uint32_t>::max()) add(best[bin]);
+  for (std::size_t c = 0; c < nc; ++c)
+    if (!covered[c] && body.cellOffsets[c + 1] > body.cellOffsets[c]) add(static_cast<std::uint32_t>(c));
+  return layout;
+}
+
+std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::uint32_t>& cells,
+                                                        const CellGraph& graph) {
+  std::vector<std::vector<std::uint32_t>> pieces;
+  std::vector<std::uint8_t> seen(cells.size(), 0);
+  auto indexOf = [&](std::uint32_t c) -> std::ptrdiff_t {
+    auto it = std::lower_bound(cells.begin(), cells.end(), c);
+    return (it != cells.end() && *it == c) ? it - cells.begin() : -1;
+  };
+  for (std::size_t s = 0; s < cells.size(); ++s) {
+    if (seen[s]) continue;
+    std::vector<std::uint32_t> piece;
+    std::deque<std::size_t> queue{s};
+    seen[s] = 1;
+    while (!queue.empty()) {
+      const std::size_t i = queue.front();
+      queue.pop_front();
+      const std::uint32_t c = cells[i];
+      piece.push_back(c);
+      for (std::uint32_t t = graph.offsets[c]; t < graph.offsets[c + 1]; ++t) {
+        const std::ptrdiff_t j = indexOf(graph.neighbours[t]);
+        if (j >= 0 && !seen[j]) {
+          seen[j] = 1;
+          queue.push_back(static_cast<std::size_t>(j));
+        }
+      }
+    }
+    std::sort(piece.begin(), piece.end());
+    pieces.push_back(std::move(piece));
+  }
+  return pieces;
+}
+
+std::vector<std::uint32_t> cellsParticles(const BodyDef& body,
+                                          const std::vector<std::uint32_t>& cells) {
+  std::vector<std::uint32_t> out;
+  for (std::uint32_t c : cells)
+    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
+      out.push_back(body.cellParticles[k]);
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+bool isDegenerateParticleSet(const std::vector<Eigen::Vector3d>& positions,
+                             const std::vector<std::uint32_t>& particles, double ratio) {
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(particles.size());
+  for (std::uint32_t p : particles) points.push_back(positions[p]);
+  return isDegeneratePointSet(points, ratio);
+}
+
+bool isDegeneratePointSet(const std::vector<Eigen::Vector3d>& points, double ratio) {
+  if (points.size() < 4) return true;
+  // Unweighted on purpose: the question is geometric, and a heavy tissue's face inside a
+  // light cluster must not make the cluster look flat.
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& p : points) c += p;
+  c /= static_cast<double>(points.size());
+  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+  for (const auto& p : points) {
+    const Eigen::Vector3d q = p - c;
+    a += q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(a, Eigen::EigenvaluesOnly);
+  const Eigen::Vector3d ev = es.eigenvalues();
+  return !(ev[2] > 0.0) || ev[0] < ratio * ev[2];
+}
+
+} // namespace incise::engine

@@ -1,0 +1,49 @@
+// The run loop: plans the stages a scenario needs, runs them step by step and writes the
+// report. What a run writes, all under the output directory and all at once (the directory
+// is built under a temporary name and renamed into place, so a failed run leaves nothing):
+//
+//   report.json            metrics, timing, topology, stability counters, stages
+//   report.html            the same as a page (unless report.html is false)
+//   meshes/cut_walls.vtp   the achieved cut (one side of each cut wall), rest coordinates
+//   meshes/swept.vtp       the blade's swept surface
+//   meshes/planned.vtp     the planned incision (with a target)
+//   meshes/surface_final.vtp  the tissue boundary at the end (deformed when physics ran)
+//   frames/frame_NNNNN.png with a render section
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "incise/scenarios/scenario.h"
+
+namespace incise::scenarios {
+
+/// The schema version of report.json; bump it when a key changes meaning.
+constexpr int kReportSchemaVersion = 1;
+
+struct RunOptions {
+  std::string outDir;   ///< output directory (created)
+  bool force = false;   ///< replace an existing output directory
+  int threads = -1;     ///< worker threads; -1: the scenario's simulation.threads
+  bool progress = true; ///< show progress on a terminal (never when CI is set or not a TTY)
+};
+
+/// What a run ended with.
+struct RunResult {
+  nlohmann::json report; ///< the content of report.json
+  int exitCode = 0;      ///< 0 done, 3 stopped because the simulation became unstable
+};
+
+/// Runs @p scenario and writes its outputs. Throws InputError for problems found before the
+/// run starts (unwritable or existing output directory, a target outside the volume, ...);
+/// a run that becomes unstable still writes its report, with exitCode 3.
+RunResult runScenario(const Scenario& scenario, const RunOptions& options);
+
+/// The HTML page of a report (self-contained: inline SVG plots, key frames as data URIs).
+/// @param[in] report  report.json's content
+/// @param[in] outDir  where frames/ are, for the key frames
+std::string reportHtml(const nlohmann::json& report, const std::string& outDir);
+
+} // namespace incise::scenarios

@@ -1,0 +1,240 @@
+// A surgery scenario as parsed and validated from YAML (the schema is scenarios/SCHEMA.md).
+//
+// A Scenario is built once by the parser and then only read: every consumer (stage planning,
+// the run loop, the scorer, the report) takes it as `const Scenario&`. All lengths are mm,
+// times s, masses g, angles degrees unless a field says otherwise.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "incise/engine/body.h"
+#include "incise/scenarios/trajectory.h"
+
+namespace incise::volumes {
+struct TissueRange;
+struct WorldBox;
+} // namespace incise::volumes
+
+namespace incise::scenarios {
+
+/// Where the simulation volume comes from and which part of it is used.
+struct VolumeDef {
+  enum class Crop {
+    Auto, ///< the instruments' reach, the target and the excision, grown by marginMm
+    None, ///< the whole volume
+    Box   ///< the world box `box`
+  };
+  std::string source;            ///< resolved: absolute path, or a "phantom:..." spec
+  std::string sourceAsWritten;   ///< as in the file (for messages)
+  Crop crop = Crop::Auto;        ///< region of interest
+  Aabb box;                      ///< mm; the crop box when crop == Box
+  double marginMm = 10.0;        ///< mm added around the reach when crop == Auto (>= 0)
+  std::int64_t maxVoxels = 1'000'000'000; ///< refuse larger volumes before allocating
+};
+
+/// One tissue class and its material.
+struct Tissue {
+  std::string name;              ///< unique, not empty
+  float minValue = 0.0f;         ///< inclusive lower bound, volume units (HU or raw)
+  float maxValue = 0.0f;         ///< inclusive upper bound (+FLT_MAX for an iso tissue)
+  bool isIso = false;            ///< given as `iso: value` (everything >= value)
+  engine::Material material;     ///< material.name == name
+  bool noGo = false;             ///< touching it is scored as a violation
+};
+
+/// A region of the body whose particles are held in place (or moved) by the solver.
+struct PinRegion {
+  enum class Kind {
+    Box,   ///< particles inside `box` (rest space)
+    Plane, ///< particles on one side of the plane through `point` with `normal`
+    Tissue ///< particles of tissue `tissue`
+  };
+  Kind kind = Kind::Box;
+  Aabb box;                              ///< mm, Kind::Box
+  Eigen::Vector3d point{0, 0, 0};        ///< mm, Kind::Plane
+  Eigen::Vector3d normal{0, 0, 1};       ///< unit, Kind::Plane
+  bool positiveSide = false;             ///< Kind::Plane: (x - point).normal >= 0 if true, <= 0 if false
+  std::string tissue;                    ///< Kind::Tissue: a tissue name
+  std::size_t tissueIndex = 0;           ///< Kind::Tissue: index into Scenario::tissues
+  // Optional scripted motion: pinned particles sit at rest position + offset(t).
+  Interpolation motionInterpolation = Interpolation::Linear;
+  std::vector<double> motionTimes;       ///< s, strictly increasing; empty: no motion
+  std::vector<Eigen::Vector3d> motionOffsets; ///< mm, one per time
+  /// The offset (mm) at time @p t (s): zero without motion, clamped outside the keyframes.
+  Eigen::Vector3d offsetAt(double t) const;
+};
+
+/// Solver settings; present only when the scenario has a `simulation.physics` section.
+struct PhysicsDef {
+  int clusters = 0;             ///< cluster count; 0 = use clusterRadiusMm
+  double clusterRadiusMm = 0.0; ///< mm, cluster size when clusters == 0 (default 3 * spacing)
+  std::vector<PinRegion> pins;  ///< pinned regions (may be empty)
+};
+
+/// Time stepping and discretisation.
+struct SimulationDef {
+  double spacingMm = 1.0;        ///< lattice cell size h, mm (> 0)
+  double dt = 1.0 / 60.0;        ///< step, s, in [1e-6, 0.1]
+  int steps = 120;               ///< number of steps (from `steps`, or round(duration / dt))
+  double duration = 2.0;         ///< s, steps * dt
+  int substeps = 1;              ///< solver substeps per step (>= 1)
+  int iterations = 4;            ///< shape-matching iterations per substep (>= 1)
+  Eigen::Vector3d gravity{0, 0, -9810}; ///< mm/s^2
+  int threads = 0;               ///< worker threads; 0 = all cores (results do not depend on it)
+  std::optional<PhysicsDef> physics; ///< unset: no solver stage (rigid tissue)
+};
+
+/// A scripted instrument.
+struct Instrument {
+  std::string name = "scalpel";  ///< unique
+  std::string type = "scalpel";  ///< only "scalpel" so far
+  double bladeLengthMm = 20.0;   ///< mm, cutting-edge length (> 0)
+  Trajectory trajectory;         ///< keyframes, interpolation and edge
+};
+
+/// The planned incision the trainee is scored against.
+struct Target {
+  std::vector<Eigen::Vector3d> path;    ///< mm, points on the skin surface (>= 2)
+  std::vector<double> depthMm;          ///< mm, planned depth at each path point (> 0)
+  Eigen::Vector3d depthDirection{0, 0, -1}; ///< unit direction in which depth is measured
+  double toleranceMm = 1.0;             ///< mm, completeness/precision tolerance (> 0)
+  std::vector<std::string> pointWhere;  ///< "file:line:col" of each path point, for messages
+  /// The bottom of the planned cut under path point @p i: path[i] + depthMm[i] * depthDirection.
+  Eigen::Vector3d bottom(std::size_t i) const { return path[i] + depthMm[i] * depthDirection; }
+};
+
+/// A volume to remove (excision).
+struct ExciseDef {
+  enum class Kind {
+    Box, ///< everything inside `box`
+    Loop ///< the prism under a closed surface loop, `depthMm` deep along the target's depth direction
+  };
+  Kind kind = Kind::Box;
+  Aabb box;                          ///< mm, Kind::Box
+  std::vector<Eigen::Vector3d> loop; ///< mm, Kind::Loop: >= 3 points, closed implicitly
+  double depthMm = 0.0;              ///< mm, Kind::Loop (> 0)
+};
+
+/// How the swept surface is turned into a topological cut.
+struct CutDef {
+  enum class Mode {
+    Split, ///< cells are split along the swept surface (accurate)
+    Snap   ///< only faces between cells are dissociated (cheaper, O(h) staircase)
+  };
+  Mode mode = Mode::Split;
+  std::optional<ExciseDef> excise; ///< unset: nothing is removed
+};
+
+/// The view.
+struct CameraDef {
+  enum class Kind {
+    Auto,   ///< frame the body from above and in front
+    LookAt, ///< eye / target / up
+    Orbit   ///< circle around `center`
+  };
+  Kind kind = Kind::Auto;
+  Eigen::Vector3d eye{0, -150, 120};  ///< mm, LookAt
+  Eigen::Vector3d target{0, 0, 0};    ///< mm, LookAt
+  Eigen::Vector3d up{0, 0, 1};        ///< LookAt (normalised)
+  double fovDeg = 40.0;               ///< vertical field of view, degrees, in (0, 180)
+  Eigen::Vector3d center{0, 0, 0};    ///< mm, Orbit
+  double radiusMm = 150.0;            ///< mm, Orbit (> 0)
+  double elevationDeg = 30.0;         ///< degrees above the x-y plane, Orbit, in [-90, 90]
+  double turns = 1.0;                 ///< full turns over the run, Orbit
+};
+
+/// A directional light.
+struct LightDef {
+  Eigen::Vector3d direction{-0.3, 0.5, -1.0}; ///< direction the light travels (normalised)
+  Eigen::Vector3d color{1, 1, 1};             ///< linear RGB in [0, 1]
+  double intensity = 1.0;                     ///< >= 0
+};
+
+/// Off-screen rendering; present only when the scenario has a `render` section.
+struct RenderDef {
+  enum class ColorMode { Tissue, Strain };
+  int width = 640;                   ///< pixels, 1..16384
+  int height = 480;                  ///< pixels, 1..16384
+  int everySteps = 1;                ///< a frame every k steps (from every_steps or fps)
+  CameraDef camera;
+  std::vector<LightDef> lights;      ///< one default light when the file gives none
+  Eigen::Vector3d background{0.1, 0.1, 0.12}; ///< linear RGB in [0, 1]
+  int samples = 1;                   ///< multisample count, 1..16
+  ColorMode colorMode = ColorMode::Tissue;
+};
+
+/// Report options (a report is always written).
+struct ReportDef {
+  bool html = true;      ///< write report.html beside report.json
+  bool keyFrames = true; ///< embed key frames in the HTML (needs a render section)
+};
+
+/// A validated scenario.
+struct Scenario {
+  std::string name;          ///< from the file, or the file's stem
+  std::string description;
+  std::string sourceName;    ///< the file name used in messages ("pad.yaml")
+  std::string baseDir;       ///< directory relative paths are resolved against
+  VolumeDef volume;
+  std::vector<Tissue> tissues;   ///< classification order: the first listed range that holds a value wins
+  std::size_t outerTissue = 0;   ///< index of the tissue whose lower bound is the outer surface
+  SimulationDef simulation;
+  std::vector<Instrument> instruments;
+  std::optional<Target> target;  ///< unset: the report has no accuracy section
+  CutDef cut;
+  std::optional<RenderDef> render;
+  ReportDef report;
+  std::vector<std::string> warnings; ///< non-fatal findings, "file:line:col: message"
+
+  bool hasPhysics() const { return simulation.physics.has_value(); }
+  bool hasRender() const { return render.has_value(); }
+  /// True if any tissue flows plastically (creep > 0).
+  bool hasPlasticity() const;
+  /// The iso value (volume units) of the outer surface: the outer tissue's lower bound.
+  float surfaceIso() const { return tissues.at(outerTissue).minValue; }
+  /// The materials in tissue order (what engine::BodyDef::materials wants).
+  std::vector<engine::Material> materials() const;
+};
+
+/// Parse options.
+struct ParseOptions {
+  /// "KEY=VALUE" edits applied to the YAML tree before validation, in order. KEY is a dotted
+  /// path with list indices ("simulation.dt", "tissues[0].material.stiffness"); VALUE is YAML
+  /// ("0.01", "snap", "[0, 0, -9810]"). Missing maps on the path are created; an index equal
+  /// to a list's size appends. Errors name the override ("--set KEY=VALUE: ...").
+  std::vector<std::string> overrides;
+};
+
+/// Reads and validates the scenario file @p path. Relative paths in it resolve against its
+/// directory. Throws incise::InputError listing every problem found, one per line, as
+/// "file:line:column: key.path problem" (1-based positions).
+Scenario parseScenarioFile(const std::string& path, const ParseOptions& options = {});
+
+/// Same as parseScenarioFile for YAML text @p yaml; @p displayName names it in messages and
+/// @p baseDir is where relative paths resolve.
+Scenario parseScenarioString(const std::string& yaml, const std::string& displayName,
+                             const std::string& baseDir, const ParseOptions& options = {});
+
+/// The directory of the built-in scenarios (assets/scenarios).
+std::string builtinScenarioDir();
+
+/// The world box (mm) to crop the volume to, or nothing for the whole volume. For Crop::Auto:
+/// the union of the instruments' reach boxes, the target's path and bottoms and the excision,
+/// grown by volume.marginMm.
+std::optional<Aabb> cropRegion(const Scenario& scenario);
+
+/// The tissues as classification ranges, in order (an iso tissue ends at +FLT_MAX).
+std::vector<volumes::TissueRange> tissueRanges(const Scenario& scenario);
+
+/// Throws incise::InputError if a target path point or its planned bottom lies outside
+/// @p bounds (world mm; the loaded volume's bounds), naming the point's position in the file.
+/// Does nothing without a target.
+void checkTargetInside(const Scenario& scenario, const volumes::WorldBox& bounds);
+
+} // namespace incise::scenarios

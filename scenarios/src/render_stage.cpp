@@ -1,0 +1,242 @@
+#include "render_stage.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+
+#include "incise/base/error.h"
+
+#ifdef INCISE_WITH_RENDER
+#include "incise/render/camera_check.h"
+#include "incise/render/instrument.h"
+#include "incise/render/png_queue.h"
+#include "incise/render/renderer.h"
+#endif
+
+namespace incise::scenarios {
+
+#ifdef INCISE_WITH_RENDER
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::array<float, 3> f3(const Eigen::Vector3d& v) { return {float(v.x()), float(v.y()), float(v.z())}; }
+
+/// A colour for a tissue, by its name where it names a familiar one.
+std::array<float, 3> tissueColour(const std::string& name, std::size_t i) {
+  auto has = [&](const char* s) { return name.find(s) != std::string::npos; };
+  if (has("skin") || has("derm") || has("scalp"))
+    return {0.86f, 0.67f, 0.57f};
+  if (has("fat"))
+    return {0.93f, 0.83f, 0.47f};
+  if (has("muscle"))
+    return {0.68f, 0.27f, 0.26f};
+  if (has("vessel") || has("artery") || has("vein"))
+    return {0.45f, 0.12f, 0.55f};
+  if (has("bone"))
+    return {0.92f, 0.9f, 0.84f};
+  static const std::array<std::array<float, 3>, 4> others{{{0.6f, 0.7f, 0.8f}, {0.6f, 0.8f, 0.6f}, {0.8f, 0.6f, 0.8f}, {0.7f, 0.7f, 0.5f}}};
+  return others[i % others.size()];
+}
+
+class GlRenderStage final : public RenderStage {
+public:
+  GlRenderStage(const Scenario& sc, const std::string& framesDir) : sc_(sc), dir_(framesDir) {
+    const RenderDef& r = *sc.render;
+    render::RenderSettings rs;
+    rs.width = r.width;
+    rs.height = r.height;
+    rs.samples = r.samples;
+    rs.background = f3(r.background);
+    if (!r.lights.empty())
+      rs.lightDir = f3(-r.lights.front().direction);
+    try {
+      renderer_ = std::make_unique<render::Renderer>(rs);
+    } catch (const InputError&) {
+      throw;
+    } catch (const std::exception& e) {
+      throw InputError(sc.sourceName + ": render: " + e.what() +
+                       " (or remove the render section to run without frames)");
+    }
+    std::vector<std::array<float, 3>> palette;
+    for (std::size_t i = 0; i < sc.tissues.size(); ++i)
+      palette.push_back(tissueColour(sc.tissues[i].name, i));
+    woundId_ = std::uint8_t(palette.size());
+    palette.push_back({0.62f, 0.05f, 0.08f}); // cut walls: the wound
+    steelId_ = std::uint8_t(palette.size());
+    palette.push_back({0.78f, 0.8f, 0.84f});
+    palette.push_back({0.15f, 0.25f, 0.45f}); // handle
+    renderer_->setPalette(palette);
+    const char* assets = INCISE_ASSETS_DIR;
+    try {
+      blade_ = render::readObj(render::scalpelModelPath(assets));
+      for (auto& id : blade_.triangleColorId)
+        id = std::uint8_t(id == 3 ? steelId_ + 1 : steelId_);
+    } catch (const std::exception& e) {
+      bladeMissing_ = e.what();
+    }
+    if (sc.target) {
+      render::Polyline line;
+      for (const auto& p : sc.target->path)
+        for (int a = 0; a < 3; ++a)
+          line.points.push_back(float(p[a]));
+      line.color = {0.1f, 0.75f, 1.0f};
+      line.widthPx = 2.5f;
+      lines_.push_back(line);
+    }
+  }
+
+  void setTopology(const engine::SurfaceMesh& s) override {
+    triangles_.clear();
+    colours_.clear();
+    for (std::size_t t = 0; t < s.triangles.size(); ++t) {
+      for (int k = 0; k < 3; ++k)
+        triangles_.push_back(s.triangles[t][k]);
+      colours_.push_back(s.triangleTag[t] == std::uint8_t(engine::FaceTag::CutWall) ? woundId_ : s.triangleTissue[t]);
+    }
+    vertexCount_ = s.positions.size();
+    positions_.resize(vertexCount_ * 3);
+    for (std::size_t i = 0; i < vertexCount_; ++i)
+      for (int a = 0; a < 3; ++a)
+        positions_[3 * i + a] = float(s.positions[i][a]);
+    topologyDirty_ = true;
+    if (!boxSet_) {
+      render::boundingBox(positions_.data(), vertexCount_, boxMin_, boxMax_);
+      boxSet_ = true;
+    }
+  }
+
+  void frame(int index, double t, const std::vector<float>& positions,
+             const std::vector<BladePose>& blades) override {
+    const auto t0 = Clock::now();
+    render::MeshView mesh;
+    mesh.positions = positions.data();
+    mesh.vertexCount = vertexCount_;
+    mesh.triangles = triangles_.data();
+    mesh.triangleCount = colours_.size();
+    mesh.triangleColorId = colours_.data();
+    if (topologyDirty_) {
+      renderer_->setMesh(mesh);
+      topologyDirty_ = false;
+      ++uploads_;
+    } else {
+      renderer_->updatePositions(positions.data());
+    }
+    std::vector<render::OwnedMesh> placed;
+    std::vector<render::MeshView> extra;
+    if (bladeMissing_.empty())
+      for (const BladePose& b : blades) {
+        const Eigen::Vector3d edge = b.tip - b.heel;
+        Eigen::Vector3d spine = b.normal.cross(edge).normalized();
+        if (spine.z() < 0)
+          spine = -spine; // the spine is the side away from the tissue, roughly up
+        placed.push_back(render::placeBlade(blade_, f3(b.heel), f3(b.tip), f3(spine)));
+      }
+    for (const auto& p : placed)
+      extra.push_back(p.view());
+    const render::Camera cam = cameraAt(t);
+    if (index == 0)
+      for (const auto& w : render::cameraWarnings(cam, boxMin_, boxMax_, float(sc_.render->width) / float(sc_.render->height)))
+        warnings_.push_back(w);
+    render::Image img = renderer_->draw(cam, extra, lines_);
+    char name[32];
+    std::snprintf(name, sizeof name, "frame_%05d.png", index);
+    queue_.push(std::move(img), (std::filesystem::path(dir_) / name).string());
+    ++frames_;
+    ms_ += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  }
+
+  nlohmann::json finish() override {
+    const auto t0 = Clock::now();
+    queue_.flush();
+    const double flushMs = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    nlohmann::json r = {{"frames", frames_},
+                        {"width", sc_.render->width},
+                        {"height", sc_.render->height},
+                        {"frame_ms_mean", frames_ ? ms_ / frames_ : 0.0},
+                        {"png_flush_ms", flushMs},
+                        {"topology_uploads", uploads_},
+                        {"gl", renderer_->glInfo()},
+                        {"warnings", warnings_}};
+    if (!bladeMissing_.empty())
+      r["warnings"].push_back("scalpel model not drawn: " + bladeMissing_);
+    // A video when ffmpeg is installed.
+    const double fps = 1.0 / (sc_.simulation.dt * sc_.render->everySteps);
+    if (std::system("command -v ffmpeg >/dev/null 2>&1") == 0) {
+      const std::string cmd = "ffmpeg -loglevel error -y -framerate " + std::to_string(fps) + " -i '" + dir_ +
+                              "/frame_%05d.png' -pix_fmt yuv420p -vf 'scale=trunc(iw/2)*2:trunc(ih/2)*2' '" +
+                              dir_ + "/video.mp4' </dev/null";
+      r["video"] = std::system(cmd.c_str()) == 0 ? nlohmann::json("frames/video.mp4") : nlohmann::json();
+    } else {
+      r["video"] = nullptr;
+      r["video_note"] = "ffmpeg is not installed (Debian package ffmpeg): no video, frames only";
+    }
+    return r;
+  }
+
+private:
+  render::Camera cameraAt(double t) const {
+    const CameraDef& c = sc_.render->camera;
+    render::Camera cam;
+    cam.fovYDeg = float(c.fovDeg);
+    const Eigen::Vector3d lo(boxMin_[0], boxMin_[1], boxMin_[2]), hi(boxMax_[0], boxMax_[1], boxMax_[2]);
+    const Eigen::Vector3d centre = 0.5 * (lo + hi);
+    const double radius = 0.5 * (hi - lo).norm();
+    if (c.kind == CameraDef::Kind::LookAt) {
+      cam.eye = f3(c.eye);
+      cam.target = f3(c.target);
+      cam.up = f3(c.up);
+    } else if (c.kind == CameraDef::Kind::Orbit) {
+      const double a = 2 * M_PI * c.turns * (sc_.simulation.duration > 0 ? t / sc_.simulation.duration : 0);
+      const double el = c.elevationDeg * M_PI / 180;
+      cam.eye = f3(c.center + c.radiusMm * Eigen::Vector3d(std::cos(el) * std::sin(a), -std::cos(el) * std::cos(a), std::sin(el)));
+      cam.target = f3(c.center);
+    } else {
+      const double d = radius / std::tan(0.5 * c.fovDeg * M_PI / 180) * 1.1;
+      cam.eye = f3(centre + d * Eigen::Vector3d(0, -0.8, 0.6));
+      cam.target = f3(centre);
+    }
+    const Eigen::Vector3d eye(cam.eye[0], cam.eye[1], cam.eye[2]);
+    const double far = (eye - centre).norm() + 2 * radius + 10;
+    cam.farMm = float(far);
+    cam.nearMm = float(std::max(0.5, far / 5000));
+    return cam;
+  }
+
+  const Scenario& sc_;
+  std::string dir_;
+  std::unique_ptr<render::Renderer> renderer_;
+  render::PngWriterQueue queue_{4, 1};
+  render::OwnedMesh blade_;
+  std::string bladeMissing_;
+  std::vector<render::Polyline> lines_;
+  std::vector<std::uint32_t> triangles_;
+  std::vector<std::uint8_t> colours_;
+  std::vector<float> positions_;
+  std::size_t vertexCount_ = 0;
+  bool topologyDirty_ = true, boxSet_ = false;
+  std::array<float, 3> boxMin_{}, boxMax_{};
+  std::uint8_t woundId_ = 1, steelId_ = 2;
+  int frames_ = 0, uploads_ = 0;
+  double ms_ = 0;
+  std::vector<std::string> warnings_;
+};
+
+} // namespace
+
+std::unique_ptr<RenderStage> makeRenderStage(const Scenario& sc, const std::string& framesDir) {
+  return std::make_unique<GlRenderStage>(sc, framesDir);
+}
+
+#else
+
+std::unique_ptr<RenderStage> makeRenderStage(const Scenario& sc, const std::string&) {
+  throw InputError(sc.sourceName + ": render: this incise was built without rendering "
+                   "(INCISE_WITH_RENDER=OFF); rebuild with it or remove the render section");
+}
+
+#endif
+
+} // namespace incise::scenarios

@@ -1,0 +1,35 @@
+// The render stage of a run, behind a small interface so the run loop does not see GL types
+// and a build without rendering still links.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "incise/engine/tissue_map.h"
+#include "incise/scenarios/scenario.h"
+
+namespace incise::scenarios {
+
+class RenderStage {
+public:
+  virtual ~RenderStage() = default;
+  /// The boundary to draw from now on (after a topology change): triangles, tissue, tags.
+  virtual void setTopology(const engine::SurfaceMesh& surface) = 0;
+  /// Draws frame @p index at time @p t with the boundary's current vertex positions (3 floats
+  /// per vertex of the last setTopology mesh) and the blades' poses; queues the PNG.
+  virtual void frame(int index, double t, const std::vector<float>& positions,
+                     const std::vector<BladePose>& blades) = 0;
+  /// Waits for the PNG writer; returns what the report says of rendering (frames, timing,
+  /// GL renderer, video).
+  virtual nlohmann::json finish() = 0;
+};
+
+/// Creates the renderer of @p scenario's render section, writing frames under @p framesDir.
+/// Throws InputError when rendering cannot start (missing EGL, built without rendering),
+/// saying which library or package is missing.
+std::unique_ptr<RenderStage> makeRenderStage(const Scenario& scenario, const std::string& framesDir);
+
+} // namespace incise::scenarios

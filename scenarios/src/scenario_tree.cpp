@@ -1,0 +1,273 @@
+// YAML text to TreeNode, and --set overrides on the tree.
+#include "scenario_tree.h"
+
+#include <algorithm>
+#include <cctype>
+
+#include <yaml-cpp/yaml.h>
+
+namespace incise::scenarios::detail {
+
+namespace {
+
+std::string markText(const std::string& name, const YAML::Mark& mark) {
+  if (mark.is_null())
+    return name;
+  return name + ":" + std::to_string(mark.line + 1) + ":" + std::to_string(mark.column + 1);
+}
+
+// Copies a yaml-cpp node; every node's `where` is its own position, or @p fixedWhere if given
+// (an override's value has no position in the scenario file).
+void convert(const YAML::Node& in, const std::string& name, const std::string& fixedWhere,
+             TreeNode& out, std::vector<std::string>& errors) {
+  out.where = fixedWhere.empty() ? markText(name, in.Mark()) : fixedWhere;
+  switch (in.Type()) {
+  case YAML::NodeType::Scalar:
+    out.kind = TreeNode::Kind::Scalar;
+    out.scalar = in.Scalar();
+    break;
+  case YAML::NodeType::Sequence:
+    out.kind = TreeNode::Kind::Sequence;
+    for (const YAML::Node& item : in) {
+      out.items.emplace_back();
+      convert(item, name, fixedWhere, out.items.back(), errors);
+    }
+    break;
+  case YAML::NodeType::Map:
+    out.kind = TreeNode::Kind::Map;
+    for (auto it = in.begin(); it != in.end(); ++it) {
+      TreeNode key, value;
+      convert(it->first, name, fixedWhere, key, errors);
+      convert(it->second, name, fixedWhere, value, errors);
+      // yaml-cpp marks an empty value at the next token, often on a later line: point at its key.
+      if (value.kind == TreeNode::Kind::Null)
+        value.where = key.where;
+      if (key.kind != TreeNode::Kind::Scalar) {
+        errors.push_back(key.where + ": a key must be a plain name, got " + describe(key));
+        continue;
+      }
+      if (out.find(key.scalar)) {
+        errors.push_back(key.where + ": duplicate key " + key.scalar +
+                         "; remove one of the two");
+        continue;
+      }
+      out.entries.emplace_back(std::move(key), std::move(value));
+    }
+    break;
+  default:
+    out.kind = TreeNode::Kind::Null;
+    break;
+  }
+}
+
+// One step of an override key: a map key or a list index.
+struct Step {
+  std::string key; // empty for an index
+  std::size_t index = 0;
+};
+
+bool splitKey(const std::string& key, std::vector<Step>& steps) {
+  std::size_t i = 0;
+  const auto nameChar = [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-';
+  };
+  while (i < key.size()) {
+    if (key[i] == '[') {
+      const std::size_t close = key.find(']', i);
+      if (close == std::string::npos || close == i + 1)
+        return false;
+      const std::string digits = key.substr(i + 1, close - i - 1);
+      if (!std::all_of(digits.begin(), digits.end(),
+                       [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }))
+        return false;
+      steps.push_back({"", static_cast<std::size_t>(std::stoul(digits))});
+      i = close + 1;
+    } else {
+      if (!steps.empty()) {
+        if (key[i] != '.')
+          return false;
+        ++i;
+      }
+      const std::size_t start = i;
+      while (i < key.size() && nameChar(key[i]))
+        ++i;
+      if (i == start)
+        return false;
+      steps.push_back({key.substr(start, i - start), 0});
+    }
+  }
+  return !steps.empty() && !steps.front().key.empty();
+}
+
+} // namespace
+
+const TreeNode* TreeNode::find(const std::string& key) const {
+  if (kind != Kind::Map)
+    return nullptr;
+  for (const auto& entry : entries)
+    if (entry.first.scalar == key)
+      return &entry.second;
+  return nullptr;
+}
+
+TreeNode* TreeNode::find(const std::string& key) {
+  return const_cast<TreeNode*>(static_cast<const TreeNode&>(*this).find(key));
+}
+
+bool loadTree(const std::string& yaml, const std::string& displayName, TreeNode& out,
+              std::vector<std::string>& errors) {
+  YAML::Node doc;
+  try {
+    doc = YAML::Load(yaml);
+  } catch (const YAML::ParserException& e) {
+    errors.push_back(markText(displayName, e.mark) + ": invalid YAML: " + e.msg);
+    return false;
+  } catch (const YAML::Exception& e) {
+    errors.push_back(displayName + ": invalid YAML: " + e.msg);
+    return false;
+  }
+  out = TreeNode{};
+  convert(doc, displayName, "", out, errors);
+  if (out.where == displayName)
+    out.where = displayName + ":1:1";
+  return true;
+}
+
+void applyOverride(TreeNode& root, const std::string& override, std::vector<std::string>& errors) {
+  const std::string label = "--set " + override;
+  const std::size_t eq = override.find('=');
+  std::vector<Step> steps;
+  if (eq == std::string::npos || !splitKey(override.substr(0, eq), steps)) {
+    errors.push_back(label + ": expected KEY=VALUE with KEY a dotted path such as "
+                             "simulation.dt or tissues[0].material.stiffness");
+    return;
+  }
+  TreeNode value;
+  try {
+    std::vector<std::string> valueErrors;
+    convert(YAML::Load(override.substr(eq + 1)), label, label, value, valueErrors);
+    for (const std::string& e : valueErrors)
+      errors.push_back(label + ": " + e.substr(e.find(": ") + 2));
+    if (!valueErrors.empty())
+      return;
+  } catch (const YAML::Exception& e) {
+    errors.push_back(label + ": the value is not valid YAML: " + e.msg);
+    return;
+  }
+  if (root.kind == TreeNode::Kind::Null) {
+    root.kind = TreeNode::Kind::Map;
+    root.where = label;
+  }
+
+  const bool remove = value.kind == TreeNode::Kind::Null;
+  TreeNode* node = &root;
+  std::string path;
+  for (std::size_t s = 0; s < steps.size(); ++s) {
+    const Step& step = steps[s];
+    const bool last = s + 1 == steps.size();
+    if (!step.key.empty()) {
+      if (node->kind == TreeNode::Kind::Null && !remove) {
+        node->kind = TreeNode::Kind::Map;
+        node->where = label;
+      }
+      if (node->kind != TreeNode::Kind::Map) {
+        errors.push_back(label + ": " + (path.empty() ? "the document" : path) +
+                         " is not a map (it is " + describe(*node) + ")");
+        return;
+      }
+      path += (path.empty() ? "" : ".") + step.key;
+      if (last && remove) {
+        auto& entries = node->entries;
+        entries.erase(std::remove_if(entries.begin(), entries.end(),
+                                     [&](const auto& e) { return e.first.scalar == step.key; }),
+                      entries.end());
+        return;
+      }
+      TreeNode* child = node->find(step.key);
+      if (!child) {
+        if (remove)
+          return; // nothing to remove
+        TreeNode key;
+        key.kind = TreeNode::Kind::Scalar;
+        key.scalar = step.key;
+        key.where = label;
+        TreeNode empty;
+        empty.where = label;
+        node->entries.emplace_back(std::move(key), std::move(empty));
+        child = &node->entries.back().second;
+      }
+      node = child;
+    } else {
+      if (node->kind == TreeNode::Kind::Null && step.index == 0 && !remove) {
+        node->kind = TreeNode::Kind::Sequence;
+        node->where = label;
+      }
+      if (node->kind != TreeNode::Kind::Sequence) {
+        errors.push_back(label + ": " + path + " is not a list (it is " + describe(*node) + ")");
+        return;
+      }
+      const std::size_t size = node->items.size();
+      path += "[" + std::to_string(step.index) + "]";
+      if (step.index > size || (step.index == size && remove)) {
+        errors.push_back(label + ": index " + std::to_string(step.index) +
+                         " is out of range; the list has " + std::to_string(size) +
+                         (size == 1 ? " item" : " items"));
+        return;
+      }
+      if (last && remove) {
+        node->items.erase(node->items.begin() + static_cast<std::ptrdiff_t>(step.index));
+        return;
+      }
+      if (step.index == size) {
+        node->items.emplace_back();
+        node->items.back().where = label;
+      }
+      node = &node->items[step.index];
+    }
+  }
+  *node = std::move(value);
+}
+
+std::string describe(const TreeNode& node) {
+  switch (node.kind) {
+  case TreeNode::Kind::Null:
+    return "nothing";
+  case TreeNode::Kind::Sequence:
+    return "a list";
+  case TreeNode::Kind::Map:
+    return "a map";
+  default:
+    return "'" + node.scalar + "'";
+  }
+}
+
+std::size_t editDistance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j)
+    row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string nearest(const std::string& word, const std::vector<std::string>& candidates) {
+  std::string best;
+  std::size_t bestDistance = std::max<std::size_t>(2, word.size() / 3) + 1;
+  for (const std::string& c : candidates) {
+    const std::size_t d = editDistance(word, c);
+    if (d < bestDistance) {
+      bestDistance = d;
+      best = c;
+    }
+  }
+  return best;
+}
+
+} // namespace incise::scenarios::detail

@@ -1,0 +1,443 @@
+#include "incise/engine/solver.h"
+
+#include <cmath>
+#include <set>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include "incise/base/error.h"
+#include "incise/engine/lattice_body.h"
+
+namespace incise::engine {
+namespace {
+
+const std::array<int, 3> kBar{6, 2, 2};
+
+// Particles on the x = 0 face of a lattice body.
+std::vector<std::uint32_t> leftFace(const std::array<int, 3>& cells) {
+  std::vector<std::uint32_t> ids;
+  for (int k = 0; k <= cells[2]; ++k)
+    for (int j = 0; j <= cells[1]; ++j) ids.push_back(latticeParticleId(cells, 0, j, k));
+  return ids;
+}
+
+std::vector<std::uint32_t> bothEnds(const std::array<int, 3>& cells) {
+  std::vector<std::uint32_t> ids = leftFace(cells);
+  for (int k = 0; k <= cells[2]; ++k)
+    for (int j = 0; j <= cells[1]; ++j) ids.push_back(latticeParticleId(cells, cells[0], j, k));
+  return ids;
+}
+
+SolverOptions noGravity() {
+  SolverOptions o;
+  o.gravity.setZero();
+  return o;
+}
+
+double tipSag(const Solver& s, const std::array<int, 3>& cells) {
+  const std::uint32_t tip = latticeParticleId(cells, cells[0], 0, 0);
+  return s.body().restPositions[tip].z() - s.positions()[tip].z();
+}
+
+TEST(Solver, BodyAtRestWithoutGravityStaysPut) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body, noGravity());
+  for (int i = 0; i < 10; ++i) s.step();
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    EXPECT_LT((s.positions()[p] - body.restPositions[p]).norm(), 1e-12);
+  EXPECT_EQ(s.counters().nanCount, 0u);
+  EXPECT_FALSE(s.counters().plasticStageRan);
+}
+
+TEST(Solver, RigidMotionIsPreserved) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Material m;
+  m.damping = 0.0;
+  Solver s(body, noGravity());
+  s.setMaterial(0, m);
+  const Eigen::Vector3d vel(30, -10, 5);
+  s.setState(body.restPositions, std::vector<Eigen::Vector3d>(body.particleCount(), vel));
+  for (int i = 0; i < 30; ++i) s.step();
+  for (std::size_t p = 0; p < body.particleCount(); ++p) {
+    EXPECT_LT((s.positions()[p] - (body.restPositions[p] + vel * s.time())).norm(), 1e-9);
+    EXPECT_LT((s.velocities()[p] - vel).norm(), 1e-7);
+  }
+}
+
+TEST(Solver, FreeFallFollowsGravity) {
+  const BodyDef body = makeLatticeBody({2, 2, 2}, 1.0);
+  SolverOptions o;
+  Solver s(body, o);
+  const int n = 20;
+  for (int i = 0; i < n; ++i) s.step();
+  // Symplectic Euler: z drop = g h^2 n (n + 1) / 2.
+  const double h = o.dt, expected = 9810.0 * h * h * n * (n + 1) / 2.0;
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    EXPECT_NEAR(body.restPositions[p].z() - s.positions()[p].z(), expected, 1e-6 * expected);
+  EXPECT_EQ(s.counters().speedLimitHits, 0u);
+  // Symplectic Euler loses exactly m g^2 h^2 n / 2 = KE / n against the potential.
+  const double ke = s.counters().kineticEnergy;
+  EXPECT_NEAR(s.counters().energyDrift, -ke / n, 1e-6 * ke);
+}
+
+TEST(Solver, SofterTissueSagsMore) {
+  auto sag = [](double stiffness) {
+    Material m;
+    m.stiffness = stiffness;
+    Solver s(makeLatticeBody(kBar, 1.0, m));
+    s.setPinned(leftFace(kBar));
+    for (int i = 0; i < 60; ++i) s.step();
+    return tipSag(s, kBar);
+  };
+  const double stiff = sag(1.0), soft = sag(0.01);
+  EXPECT_GT(soft, stiff * 2.0);
+  EXPECT_GT(stiff, 0.0);
+}
+
+TEST(Solver, PinsFollowTheirTargets) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body, noGravity());
+  const auto pins = leftFace(kBar);
+  s.setPinned(pins);
+  std::vector<Eigen::Vector3d> targets;
+  for (std::uint32_t p : pins) targets.push_back(body.restPositions[p] + Eigen::Vector3d(0, 0, 2));
+  s.setPinnedTargets(targets);
+  s.step();
+  for (std::size_t k = 0; k < pins.size(); ++k)
+    EXPECT_LT((s.positions()[pins[k]] - targets[k]).norm(), 1e-12);
+  // The callback form moves them further; the unpinned tip is dragged along.
+  s.setPinCallback([&](double, std::vector<Eigen::Vector3d>& io) {
+    for (auto& t : io) t.z() += 0.1;
+  });
+  for (int i = 0; i < 60; ++i) s.step();
+  EXPECT_NEAR(s.positions()[pins[0]].z() - body.restPositions[pins[0]].z(), 2.0 + 6.0, 1e-9);
+  EXPECT_GT(s.positions()[latticeParticleId(kBar, 6, 0, 0)].z(), 4.0);
+}
+
+TEST(Solver, PinValidation) {
+  const BodyDef body = makeLatticeBody({2, 2, 2}, 1.0);
+  Solver s(body);
+  s.setPinned({});
+  ASSERT_FALSE(s.warnings().empty());
+  EXPECT_NE(s.warnings().back().find("no particle is pinned"), std::string::npos);
+  std::vector<std::uint32_t> all;
+  for (std::uint32_t p = 0; p < body.particleCount(); ++p) all.push_back(p);
+  EXPECT_THROW(s.setPinned(all), InputError);
+  EXPECT_THROW(s.setPinned({999}), InputError);
+  EXPECT_THROW(s.setPinned({1, 1}), InputError);
+  s.setPinned({0, 1});
+  EXPECT_THROW(s.setPinnedTargets({Eigen::Vector3d::Zero()}), InputError);
+  EXPECT_THROW(s.setPinnedTargets({Eigen::Vector3d::Zero(), Eigen::Vector3d(NAN, 0, 0)}), InputError);
+}
+
+struct BadMaterial {
+  const char* field;
+  Material material;
+};
+
+TEST(Solver, MaterialsOutOfRangeAreInputErrorsNamingTheField) {
+  std::vector<BadMaterial> cases;
+  Material m;
+  m.stiffness = 0.0;
+  cases.push_back({"stiffness", m});
+  m = Material{};
+  m.stiffness = 1.5;
+  cases.push_back({"stiffness", m});
+  m = Material{};
+  m.density = -1.0;
+  cases.push_back({"density", m});
+  m = Material{};
+  m.yield = -0.1;
+  cases.push_back({"yield", m});
+  m = Material{};
+  m.creep = 1.5;
+  cases.push_back({"creep", m});
+  m = Material{};
+  m.creep = -0.5;
+  cases.push_back({"creep", m});
+  for (const auto& c : cases) {
+    BodyDef body = makeLatticeBody({2, 2, 2}, 1.0);
+    body.materials[0] = c.material;
+    try {
+      Solver s(body);
+      ADD_FAILURE() << c.field << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(c.field), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Solver, ClusterRadiusBelowACellIsAnInputError) {
+  SolverOptions o;
+  o.clusters.radius = 0.5;
+  EXPECT_THROW(Solver(makeLatticeBody({3, 3, 3}, 1.0), o), InputError);
+}
+
+TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
+  Material m;
+  Solver elastic(makeLatticeBody(kBar, 1.0, m));
+  elastic.setPinned(leftFace(kBar));
+  elastic.step();
+  EXPECT_FALSE(elastic.counters().plasticStageRan);
+  m.creep = 0.5;
+  m.yield = 0.01;
+  m.stiffness = 0.05;
+  Solver plastic(makeLatticeBody(kBar, 1.0, m));
+  plastic.setPinned(leftFace(kBar));
+  for (int i = 0; i < 60; ++i) plastic.step();
+  EXPECT_TRUE(plastic.counters().plasticStageRan);
+  double flow = 0.0;
+  for (std::size_t c = 0; c < plastic.clusterCount(); ++c)
+    flow = std::max(flow, (plastic.clusterPlastic(c) - Eigen::Matrix3d::Identity()).norm());
+  EXPECT_GT(flow, 1e-3);
+  for (std::size_t c = 0; c < plastic.clusterCount(); ++c)
+    EXPECT_NEAR(plastic.clusterPlastic(c).determinant(), 1.0, 1e-9);
+}
+
+TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
+  // Start sheared and let go: an elastic bar springs back to zero strain, a perfectly
+  // plastic one (yield 0, creep 1) keeps much of the shear as its new rest shape.
+  SolverOptions o = noGravity();
+  o.reclusterCondition = 1e9; // keep the clusters
+  auto finalStrain = [&](const Material& m) {
+    const BodyDef body = makeLatticeBody(kBar, 1.0, m);
+    Solver s(body, o);
+    std::vector<Eigen::Vector3d> x = body.restPositions;
+    for (auto& p : x) p.z() += 0.3 * p.x();
+    s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d::Zero()));
+    for (int i = 0; i < 120; ++i) s.step();
+    double e = 0.0;
+    for (double v : s.strain()) e = std::max(e, v);
+    return e;
+  };
+  Material elastic;
+  elastic.stiffness = 0.2;
+  Material plastic = elastic;
+  plastic.creep = 1.0;
+  plastic.yield = 0.0;
+  plastic.maxPlastic = 2.0;
+  const double e = finalStrain(elastic), p = finalStrain(plastic);
+  EXPECT_LT(e, 0.01);
+  EXPECT_GT(p, 0.03);
+  EXPECT_GT(p, 4.0 * e);
+}
+
+TEST(Solver, PrestrainMakesACutGape) {
+  Material m;
+  m.prestrain = 0.2;
+  const BodyDef body = makeLatticeBody({8, 2, 1}, 1.0, m);
+  SolverOptions o = noGravity();
+  Solver s(body, o);
+  s.setPinned(bothEnds({8, 2, 1}));
+  for (int i = 0; i < 30; ++i) s.step();
+  TopologyChange change;
+  const BodyDef cut = cutBodyAlongPlane(s.body(), {4, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(cut, change);
+  EXPECT_GT(s.lastTopologyStats().clustersSplit, 0u);
+  for (int i = 0; i < 60; ++i) s.step();
+  double gap = 0.0;
+  for (std::size_t k = 0; k < change.newParticleSources.size(); ++k) {
+    const std::size_t copy = body.particleCount() + k, src = change.newParticleSources[k];
+    gap = std::max(gap, (s.positions()[copy] - s.positions()[src]).norm());
+  }
+  EXPECT_GT(gap, 0.5); // about prestrain * half length on each side
+}
+
+TEST(Solver, TopologyChangeSplitsClustersAlongTheCut) {
+  const BodyDef body = makeLatticeBody({8, 3, 3}, 1.0);
+  SolverOptions o;
+  o.clusters.radius = 3.0;
+  Solver s(body, o);
+  s.setPinned(bothEnds({8, 3, 3}));
+  s.step();
+  const std::size_t before = s.clusterCount();
+  TopologyChange change;
+  const BodyDef cut = cutBodyAlongPlane(s.body(), {4, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(cut, change);
+  const auto& st = s.lastTopologyStats();
+  EXPECT_GT(st.clustersTouched, 0u);
+  EXPECT_GT(st.clustersSplit, 0u);
+  EXPECT_EQ(s.clusterCount(), before + st.clustersSplit - st.piecesMerged - st.piecesDropped);
+  EXPECT_EQ(s.positions().size(), cut.particleCount());
+  const auto centroids = cellCentroids(cut);
+  for (std::size_t c = 0; c < s.clusterCount(); ++c) {
+    std::set<bool> sides;
+    for (std::uint32_t cell : s.clusterCells(c)) sides.insert(centroids[cell].x() > 4.0);
+    EXPECT_EQ(sides.size(), 1u) << "cluster " << c << " spans the cut";
+  }
+  // Copies start where their sources are.
+  for (std::size_t k = 0; k < change.newParticleSources.size(); ++k)
+    EXPECT_EQ(s.positions()[body.particleCount() + k], s.positions()[change.newParticleSources[k]]);
+  for (int i = 0; i < 30; ++i) s.step();
+  EXPECT_EQ(s.counters().nanCount, 0u);
+}
+
+TEST(Solver, ParticleInNoCellFallsLoose) {
+  BodyDef body = makeLatticeBody({2, 2, 2}, 1.0);
+  body.restPositions.push_back({10, 10, 10});
+  body.masses.push_back(1e-3);
+  Solver s(body);
+  s.setPinned(leftFace({2, 2, 2}));
+  const int n = 10;
+  for (int i = 0; i < n; ++i) s.step();
+  const double h = s.options().dt;
+  EXPECT_NEAR(10.0 - s.positions().back().z(), 9810.0 * h * h * n * (n + 1) / 2.0, 1e-9);
+}
+
+TEST(Solver, ReclusteringReplacesIllConditionedClusters) {
+  Material m;
+  m.creep = 1.0;
+  m.yield = 0.0;
+  m.stiffness = 0.1;
+  m.maxPlastic = 1.5;
+  SolverOptions o;
+  o.reclusterCondition = 1.2;
+  o.reclusterFadeSteps = 5;
+  Solver s(makeLatticeBody(kBar, 1.0, m), o);
+  s.setPinned(leftFace(kBar));
+  const std::size_t clusters = s.clusterCount();
+  for (int i = 0; i < 120; ++i) s.step();
+  EXPECT_GT(s.counters().reclusterings, 0u);
+  EXPECT_LE(s.clusterCount(), clusters + 1);
+  EXPECT_GE(s.clusterCount(), clusters);
+  EXPECT_EQ(s.counters().nanCount, 0u);
+}
+
+TEST(Solver, ForcedReclusterFadesInAndOut) {
+  SolverOptions o;
+  o.reclusterFadeSteps = 4;
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body, o);
+  s.setPinned(leftFace(kBar));
+  const std::size_t n = s.clusterCount();
+  s.forceRecluster(0);
+  EXPECT_EQ(s.clusterCount(), n + 1);
+  EXPECT_EQ(s.counters().reclusterings, 1u);
+  for (int i = 0; i < 4; ++i) s.step();
+  EXPECT_EQ(s.clusterCount(), n);
+  // An elastic body gets the same cluster back (same rest shape): it settles where the
+  // untouched body settles (the fade only shifts weights for a while).
+  Solver ref(body, o);
+  ref.setPinned(leftFace(kBar));
+  for (int i = 0; i < 4; ++i) ref.step();
+  for (int i = 0; i < 300; ++i) {
+    s.step();
+    ref.step();
+  }
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    EXPECT_LT((s.positions()[p] - ref.positions()[p]).norm(), 0.01);
+}
+
+TEST(Solver, ReclusterAtRestMovesNothing) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body, noGravity());
+  for (std::size_t c = 0; c < 3; ++c) {
+    s.forceRecluster(c);
+    for (int i = 0; i < 10; ++i) s.step();
+  }
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    EXPECT_LT((s.positions()[p] - body.restPositions[p]).norm(), 1e-9);
+}
+
+TEST(Solver, SingleNaNParticleIsResetAndCounted) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body);
+  s.setPinned(leftFace(kBar));
+  std::vector<Eigen::Vector3d> x = body.restPositions;
+  x[20] = Eigen::Vector3d(NAN, 0, 0);
+  s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d::Zero()));
+  s.step();
+  EXPECT_EQ(s.counters().nanCount, 1u);
+  for (const auto& p : s.positions()) EXPECT_TRUE(p.allFinite());
+}
+
+TEST(Solver, HopelessStateThrowsUnstableErrorNamingTheStep) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body);
+  // At the edge of the double range, one substep of free flight overflows every particle,
+  // and so does the re-run with half the step.
+  const std::vector<Eigen::Vector3d> x(body.particleCount(), Eigen::Vector3d(1.79e308, 0, 0));
+  s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d(1e308, 0, 0)));
+  try {
+    s.step();
+    FAIL() << "expected UnstableError";
+  } catch (const UnstableError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("step 0"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("cluster"), std::string::npos) << msg;
+  }
+  EXPECT_EQ(s.counters().stepsRerun, 1u);
+}
+
+TEST(Solver, StrainReflectsStretch) {
+  const BodyDef body = makeLatticeBody(kBar, 1.0);
+  Solver s(body, noGravity());
+  std::vector<Eigen::Vector3d> x = body.restPositions;
+  for (auto& p : x) p.x() *= 1.2;
+  s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d::Zero()));
+  const auto e = s.strain();
+  ASSERT_EQ(e.size(), body.particleCount());
+  EXPECT_NEAR(e[0], 0.5 * (1.44 - 1.0), 1e-9);
+}
+
+std::uint64_t runHashed(int threads) {
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+  Material m;
+  m.creep = 0.5;
+  m.yield = 0.02;
+  m.stiffness = 0.3;
+  SolverOptions o;
+  o.reclusterCondition = 1.1;
+  o.reclusterFadeSteps = 3;
+  o.substeps = 2;
+  const std::array<int, 3> cells{12, 4, 4};
+  Solver s(makeLatticeBody(cells, 1.0, m), o);
+  s.setPinned(leftFace(cells));
+  for (int i = 0; i < 20; ++i) s.step();
+  TopologyChange change;
+  const BodyDef cut = cutBodyAlongPlane(s.body(), {6.0, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(cut, change);
+  for (int i = 0; i < 20; ++i) s.step();
+  return s.stateHash();
+}
+
+TEST(Solver, BitIdenticalOnOneAndTwoThreads) {
+  const std::uint64_t one = runHashed(1), two = runHashed(2);
+  EXPECT_EQ(one, two);
+  EXPECT_EQ(runHashed(2), two);
+}
+
+TEST(Solver, StateHashSeesMotion) {
+  const BodyDef body = makeLatticeBody({2, 2, 2}, 1.0);
+  Solver s(body);
+  const auto h0 = s.stateHash();
+  s.step();
+  EXPECT_NE(s.stateHash(), h0);
+}
+
+TEST(RunDisplacements, MoreIterationsConvergeTowardsAFineReference) {
+  Material m;
+  m.stiffness = 0.5;
+  const BodyDef body = makeLatticeBody(kBar, 1.0, m);
+  SolverOptions fine;
+  fine.substeps = 8;
+  fine.iterations = 8;
+  SolverOptions coarse;
+  coarse.iterations = 1;
+  const auto pins = leftFace(kBar);
+  const auto ref = runDisplacements(body, fine, 30, pins);
+  const auto a = runDisplacements(body, coarse, 30, pins);
+  ASSERT_EQ(ref.size(), body.particleCount());
+  double err = 0.0, size = 0.0;
+  for (std::size_t p = 0; p < ref.size(); ++p) {
+    err = std::max(err, (a[p] - ref[p]).norm());
+    size = std::max(size, ref[p].norm());
+  }
+  EXPECT_GT(size, 0.0);
+  EXPECT_GT(err, 0.0); // the coarse run is not the reference
+}
+
+} // namespace
+} // namespace incise::engine

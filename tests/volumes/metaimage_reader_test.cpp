@@ -1,0 +1,110 @@
+// MetaImage reader: .mha with attached data and .mhd with a detached file, written by hand.
+#include <gtest/gtest.h>
+
+#include "incise/base/error.h"
+#include "incise/volumes/volume.h"
+#include "volume_test_files.h"
+
+using namespace incise::volumes;
+using namespace incise::volumes::testing;
+
+namespace {
+/// 3x2x2 uint16 voxels: value 1000 + index.
+Bytes voxels(bool msb) {
+  Bytes b;
+  for (int n = 0; n < 12; ++n) put<std::uint16_t>(b, std::uint16_t(1000 + n * 11), msb);
+  return b;
+}
+
+std::string header(const std::string& extra, const std::string& dataFile) {
+  return "ObjectType = Image\nNDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\n"
+         "ElementSpacing = 0.5 2 3\nOffset = 10 20 30\n"
+         "TransformMatrix = 0 1 0 -1 0 0 0 0 1\n" + extra + "ElementDataFile = " + dataFile + "\n";
+}
+
+Bytes cat(const std::string& text, const Bytes& data) {
+  Bytes b(text.begin(), text.end());
+  b.insert(b.end(), data.begin(), data.end());
+  return b;
+}
+
+void expectVolume(const Volume& v) {
+  auto acc = v.grid->getConstAccessor();
+  for (int n = 0; n < 12; ++n)
+    EXPECT_EQ(acc.getValue({n % 3, (n / 3) % 2, n / 6}), float(1000 + n * 11));
+  // LPS: axis i = (0,1,0)*0.5, axis j = (-1,0,0)*2, axis k = (0,0,1)*3, origin (10,20,30);
+  // RAS negates x and y.
+  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(2, 1, 1));
+  EXPECT_NEAR(w[0], -(10 - 2.0), 1e-9);
+  EXPECT_NEAR(w[1], -(20 + 1.0), 1e-9);
+  EXPECT_NEAR(w[2], 30 + 3.0, 1e-9);
+  EXPECT_NEAR(v.info.origin[0], -10, 1e-9);
+  EXPECT_NEAR(v.info.spacing[1], 2, 1e-9);
+  EXPECT_EQ(v.info.format, "metaimage");
+}
+} // namespace
+
+TEST(MetaImageReader, AttachedLittleEndian) {
+  const std::string p = tmpPath("attached.mha");
+  writeFile(p, cat(header("ElementByteOrderMSB = False\n", "LOCAL"), voxels(false)));
+  expectVolume(readVolume(p));
+}
+
+TEST(MetaImageReader, DetachedBigEndianRelativeToHeader) {
+  std::filesystem::create_directories(tmpPath("mhd_dir"));
+  const std::string p = tmpPath("mhd_dir/detached.mhd");
+  writeFile(p, cat(header("BinaryDataByteOrderMSB = True\n", "detached.raw"), {}));
+  writeFile(tmpPath("mhd_dir/detached.raw"), voxels(true));
+  expectVolume(readVolume(p));
+}
+
+TEST(MetaImageReader, CompressedAttachedAndDetached) {
+  const std::string p = tmpPath("compressed.mha");
+  writeFile(p, cat(header("CompressedData = True\n", "LOCAL"), zlibCompress(voxels(false))));
+  expectVolume(readVolume(p));
+  const std::string d = tmpPath("compressed.mhd");
+  writeFile(d, cat(header("CompressedData = True\n", "compressed.zraw"), {}));
+  writeFile(tmpPath("compressed.zraw"), zlibCompress(voxels(false)));
+  expectVolume(readVolume(d));
+}
+
+TEST(MetaImageReader, TruncatedAndOversizedDataAreInputErrors) {
+  Bytes short_ = voxels(false);
+  short_.resize(20);
+  const std::string p = tmpPath("short.mha");
+  writeFile(p, cat(header("", "LOCAL"), short_));
+  try {
+    readVolume(p);
+    FAIL();
+  } catch (const incise::InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("header says 3x2x2 uint16 (24 bytes) but the file holds 20 bytes"), std::string::npos) << m;
+    EXPECT_NE(m.find("truncated"), std::string::npos) << m;
+  }
+  Bytes longer = voxels(false);
+  longer.resize(40, 0);
+  writeFile(p, cat(header("", "LOCAL"), longer));
+  EXPECT_THROW(readVolume(p), incise::InputError);
+  Bytes packed = zlibCompress(voxels(false));
+  packed.resize(packed.size() / 2);
+  writeFile(p, cat(header("CompressedData = True\n", "LOCAL"), packed));
+  EXPECT_THROW(readVolume(p), incise::InputError);
+  const std::string missing = tmpPath("missing_raw.mhd");
+  writeFile(missing, cat(header("", "nowhere.raw"), {}));
+  EXPECT_THROW(readVolume(missing), incise::InputError);
+}
+
+TEST(MetaImageReader, BadHeadersAreInputErrors) {
+  const std::string p = tmpPath("bad.mha");
+  for (const std::string& text :
+       {std::string("NDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\nElementSpacing = 0 1 1\nElementDataFile = LOCAL\n"),
+        std::string("NDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\nElementSpacing = 1 -1 1\nElementDataFile = LOCAL\n"),
+        std::string("NDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\nTransformMatrix = 1 0 0 1 0 0 0 0 1\nElementDataFile = LOCAL\n"),
+        std::string("NDims = 3\nDimSize = 3 2 2\nElementType = MET_RGB\nElementDataFile = LOCAL\n"),
+        std::string("NDims = 3\nDimSize = 3 2\nElementType = MET_USHORT\nElementDataFile = LOCAL\n"),
+        std::string("NDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\n")})
+    {
+      writeFile(p, cat(text, voxels(false)));
+      EXPECT_THROW(readVolume(p), incise::InputError) << text;
+    }
+}

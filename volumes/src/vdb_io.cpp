@@ -1,0 +1,127 @@
+// OpenVDB files: writeVdb stores VolumeInfo as JSON grid metadata so readVolume restores it.
+#include <cstdio>
+#include <filesystem>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include "incise/base/error.h"
+#include "raw_volume.h"
+
+namespace incise::volumes {
+
+namespace {
+constexpr const char* kInfoKey = "incise_volume_info";
+
+nlohmann::json infoToJson(const VolumeInfo& i) {
+  return {{"source", i.source},         {"format", i.format},
+          {"dims", i.dims},             {"spacing", i.spacing},
+          {"direction", i.direction},   {"origin", i.origin},
+          {"indexToWorld", i.indexToWorld}, {"dataType", i.dataType},
+          {"units", i.units},           {"modality", i.modality},
+          {"background", i.background}, {"nonFiniteVoxels", i.nonFiniteVoxels},
+          {"warnings", i.warnings}};
+}
+
+VolumeInfo infoFromJson(const nlohmann::json& j) {
+  VolumeInfo i;
+  i.source = j.at("source").get<std::string>();
+  i.format = j.at("format").get<std::string>();
+  i.dims = j.at("dims").get<std::array<int, 3>>();
+  i.spacing = j.at("spacing").get<std::array<double, 3>>();
+  i.direction = j.at("direction").get<std::array<double, 9>>();
+  i.origin = j.at("origin").get<std::array<double, 3>>();
+  i.indexToWorld = j.at("indexToWorld").get<std::array<double, 16>>();
+  i.dataType = j.at("dataType").get<std::string>();
+  i.units = j.at("units").get<std::string>();
+  i.modality = j.at("modality").get<std::string>();
+  i.background = j.at("background").get<float>();
+  i.nonFiniteVoxels = j.at("nonFiniteVoxels").get<std::int64_t>();
+  i.warnings = j.at("warnings").get<std::vector<std::string>>();
+  return i;
+}
+} // namespace
+
+void writeVdb(const Volume& volume, const std::string& path) {
+  openvdb::initialize();
+  if (!volume.grid) throw InputError(path + ": cannot write an empty volume");
+  // A shallow copy shares the tree; only the metadata differs.
+  openvdb::GridBase::Ptr grid = volume.grid->copyGrid();
+  grid->insertMeta(kInfoKey, openvdb::StringMetadata(infoToJson(volume.info).dump()));
+  std::string tmp = path + ".tmp-" + std::to_string(::getpid());
+  try {
+    openvdb::io::File file(tmp);
+    openvdb::GridPtrVec grids{grid};
+    file.write(grids);
+    file.close();
+  } catch (const openvdb::Exception& e) {
+    std::remove(tmp.c_str());
+    throw InputError(path + ": cannot write the VDB file (" + std::string(e.what()) +
+                     "); check that the directory exists and is writable");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::remove(tmp.c_str());
+    throw InputError(path + ": cannot rename the temporary file into place: " + ec.message());
+  }
+}
+
+namespace detail {
+
+Volume readVdb(const std::string& path, const ReadOptions& options) {
+  openvdb::initialize();
+  openvdb::GridPtrVecPtr grids;
+  try {
+    openvdb::io::File file(path);
+    file.open(false); // no delayed loading: the file may change after we return
+    grids = file.getGrids();
+    file.close();
+  } catch (const openvdb::Exception& e) {
+    throw InputError(path + ": cannot read the VDB file (" + std::string(e.what()) +
+                     "); it is truncated or not an OpenVDB file");
+  }
+  openvdb::FloatGrid::Ptr grid;
+  for (auto& g : *grids)
+    if ((grid = openvdb::gridPtrCast<openvdb::FloatGrid>(g))) break;
+  if (!grid)
+    throw InputError(path + ": the VDB file holds no float grid; store the volume as a "
+                            "FloatGrid");
+  Volume out;
+  auto meta = grid->getMetadata<openvdb::StringMetadata>(kInfoKey);
+  if (meta) {
+    try {
+      out.info = infoFromJson(nlohmann::json::parse(meta->value()));
+    } catch (const std::exception& e) {
+      throw InputError(path + ": the '" + std::string(kInfoKey) +
+                       "' metadata is corrupt (" + e.what() + ")");
+    }
+    grid->removeMeta(kInfoKey);
+    out.grid = grid;
+    return out;
+  }
+  // A VDB from elsewhere: index space starts at the active bounding box's corner.
+  const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
+  if (box.empty()) throw InputError(path + ": the float grid has no active voxels");
+  const openvdb::Coord lo = box.min(), ext = box.dim();
+  checkDims(path, {ext.x(), ext.y(), ext.z()}, options);
+  const openvdb::math::Mat4d vm = grid->transform().baseMap()->getAffineMap()->getMat4();
+  std::array<double, 16> m{};
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) m[r * 4 + c] = vm(c, r);
+    m[r * 4 + 3] = vm(3, r) + vm(0, r) * lo.x() + vm(1, r) * lo.y() + vm(2, r) * lo.z();
+  }
+  m[15] = 1;
+  VolumeInfo info;
+  info.source = path;
+  info.format = "vdb";
+  info.dims = {ext.x(), ext.y(), ext.z()};
+  info.dataType = "float32";
+  auto acc = grid->getConstAccessor();
+  return buildVolumeFromFunction(std::move(info), m, [&](int i, int j, int k) -> double {
+    return acc.getValue(openvdb::Coord(lo.x() + i, lo.y() + j, lo.z() + k));
+  });
+}
+
+} // namespace detail
+} // namespace incise::volumes
