@@ -500,6 +500,7 @@ std::size_t TissueMap::particleCount() const { return impl_->rest.size(); }
 std::size_t TissueMap::cellCount() const { return impl_->cellVolume.size(); }
 const std::vector<Material>& TissueMap::materials() const { return impl_->materials; }
 const std::vector<std::uint8_t>& TissueMap::cellTissues() const { return impl_->cellTissue; }
+const std::vector<double>& TissueMap::cellVolumes() const { return impl_->cellVolume; }
 
 double TissueMap::totalMass() const {
   double s = 0;
@@ -549,8 +550,9 @@ SurfaceMesh TissueMap::boundary() const {
     });
     std::rotate(poly.begin(), poly.begin() + apex, poly.end());
     const std::uint8_t tissue = m.cellTissue[m.lcc.attribute<3>(d)->info()];
-    const std::uint8_t tag = std::uint8_t(m.lcc.is_marked(d, m.cutMark) ? FaceTag::CutWall
-                                                                        : FaceTag::Surface);
+    const std::uint8_t tag = std::uint8_t(!m.lcc.is_marked(d, m.cutMark) ? FaceTag::Surface
+                                          : m.lcc.is_marked(d, m.backMark) ? FaceTag::CutWallBack
+                                                                           : FaceTag::CutWall);
     for (std::size_t k = 1; k + 1 < poly.size(); ++k) {
       out.triangles.push_back({poly[0], poly[k], poly[k + 1]});
       out.triangleTissue.push_back(tissue);

@@ -84,6 +84,11 @@ struct Cutter::Impl {
 
   std::vector<SweptTriangle> swept;
   std::vector<Eigen::Vector3d> sweptNormal; ///< unit normals, oriented consistently
+  std::vector<std::uint32_t> sweptStep;     ///< the cut() call that added each triangle
+  std::uint32_t stepCounter = 0;
+  /// Only swept triangles from steps in [activeLo, activeHi] take part in side and crossing
+  /// tests: one pass of the blade at a time (a later pass near an earlier cut is a new sheet).
+  std::uint32_t activeLo = 0, activeHi = 0xffffffffu;
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> sweptGrid;
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> cellGrid;
   std::set<std::uint32_t> pending; ///< cells the front entered but did not cross
@@ -277,6 +282,7 @@ struct Cutter::Impl {
     const std::uint32_t id = std::uint32_t(swept.size());
     swept.push_back(t);
     sweptNormal.push_back(n);
+    sweptStep.push_back(stepCounter);
     Eigen::Vector3d lo = t[0].cwiseMin(t[1]).cwiseMin(t[2]), hi = t[0].cwiseMax(t[1]).cwiseMax(t[2]);
     forBuckets(lo, hi, [&](std::int64_t k) { sweptGrid[k].push_back(id); });
   }
@@ -293,7 +299,8 @@ struct Cutter::Impl {
     std::sort(ids.begin(), ids.end());
     ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
     for (std::uint32_t id : ids)
-      f(id);
+      if (sweptStep[id] >= activeLo && sweptStep[id] <= activeHi)
+        f(id);
   }
 
   /// Signed distance to the swept surface (nearest triangle's oriented plane side), and
@@ -363,11 +370,13 @@ struct Cutter::Impl {
     return id;
   }
 
-  void setFlags(Dart d, bool forward, bool cut) {
+  void setFlags(Dart d, bool forward, bool cut, bool back = false) {
     if (forward)
       lcc.mark(d, m.forwardMark);
     if (cut)
       lcc.mark(d, m.cutMark);
+    if (back)
+      lcc.mark(d, m.backMark);
   }
 
   // ---- dart surgery -----------------------------------------------------------------------
@@ -401,13 +410,14 @@ struct Cutter::Impl {
     for (Dart a : atU) {
       const Dart b = lcc.alpha<0>(a);
       const Dart aw = lcc.create_dart(), bw = lcc.create_dart();
-      const bool fwd = lcc.is_marked(a, m.forwardMark), cut = lcc.is_marked(a, m.cutMark);
+      const bool fwd = lcc.is_marked(a, m.forwardMark), cut = lcc.is_marked(a, m.cutMark),
+                 back = lcc.is_marked(a, m.backMark);
       lcc.unlink_alpha<0>(a);
       lcc.basic_link_alpha<0>(a, aw);
       lcc.basic_link_alpha<0>(bw, b);
       lcc.basic_link_alpha<1>(aw, bw);
-      setFlags(aw, !fwd, cut);
-      setFlags(bw, fwd, cut);
+      setFlags(aw, !fwd, cut, back);
+      setFlags(bw, fwd, cut, back);
       lcc.set_dart_attribute<0>(aw, m.vertexAttr[w]);
       lcc.set_dart_attribute<0>(bw, m.vertexAttr[w]);
       lcc.set_dart_attribute<3>(aw, lcc.attribute<3>(a));
@@ -443,7 +453,8 @@ struct Cutter::Impl {
       // cyc: forward darts f_k at v_k. Sub-face 1 = v_a..v_b, sub-face 2 = v_b..v_a.
       const Dart fa = cyc[a], fb = cyc[b];
       const Dart ba = lcc.alpha<1>(fa), bb = lcc.alpha<1>(fb); // backward darts at v_a, v_b
-      const bool fwd = lcc.is_marked(fa, m.forwardMark), cut = lcc.is_marked(fa, m.cutMark);
+      const bool fwd = lcc.is_marked(fa, m.forwardMark), cut = lcc.is_marked(fa, m.cutMark),
+                 back = lcc.is_marked(fa, m.backMark);
       const Dart c1 = lcc.create_dart(), c1b = lcc.create_dart(); // sub-face 1: v_b -> v_a
       const Dart c2 = lcc.create_dart(), c2b = lcc.create_dart(); // sub-face 2: v_a -> v_b
       lcc.unlink_alpha<1>(fa);
@@ -456,10 +467,10 @@ struct Cutter::Impl {
       lcc.basic_link_alpha<1>(c2b, fb); // at v_b, sub-face 2
       lcc.basic_link_alpha<2>(c1, c2b); // at v_b
       lcc.basic_link_alpha<2>(c1b, c2); // at v_a
-      setFlags(c1, fwd, cut);
-      setFlags(c2, fwd, cut);
-      setFlags(c1b, !fwd, cut);
-      setFlags(c2b, !fwd, cut);
+      setFlags(c1, fwd, cut, back);
+      setFlags(c2, fwd, cut, back);
+      setFlags(c1b, !fwd, cut, back);
+      setFlags(c2b, !fwd, cut, back);
       const auto va = lcc.attribute<0>(fa), vb = lcc.attribute<0>(fb);
       for (Dart x : {c1, c2b})
         lcc.set_dart_attribute<0>(x, vb);
@@ -565,6 +576,8 @@ struct Cutter::Impl {
       lcc.unlink_alpha<3>(a);
       lcc.mark(a, m.cutMark);
       lcc.mark(b, m.cutMark);
+      if (!lcc.is_marked(b, m.backMark))
+        lcc.mark(b, m.backMark);
     }
     ++change.dissociatedFaces;
     // Each vertex and edge of the face once: forward dart f_k holds vertex k and edge k.
@@ -581,6 +594,42 @@ struct Cutter::Impl {
   // ---- the cut ----------------------------------------------------------------------------
 
   enum class CellState { Untouched, Waiting, Split, Skipped };
+
+  /// Tries the passes of the blade near cell c one at a time, oldest first: the steps of the
+  /// swept triangles near the cell, split where two consecutive steps are more than one apart.
+  CellState trySplitPasses(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched) {
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(INFINITY), hi = -lo;
+    for (std::uint32_t p : cellVertices[c]) {
+      lo = lo.cwiseMin(m.rest[p]);
+      hi = hi.cwiseMax(m.rest[p]);
+    }
+    std::vector<std::uint32_t> steps;
+    forSweptNear(lo, hi, [&](std::uint32_t id) { steps.push_back(sweptStep[id]); });
+    std::sort(steps.begin(), steps.end());
+    steps.erase(std::unique(steps.begin(), steps.end()), steps.end());
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> passes;
+    for (std::uint32_t st : steps) {
+      if (passes.empty() || st > passes.back().second + 1)
+        passes.push_back({st, st});
+      else
+        passes.back().second = st;
+    }
+    if (passes.size() <= 1)
+      return trySplit(c, change, touched);
+    CellState result = CellState::Untouched;
+    for (const auto& [a, b] : passes) {
+      activeLo = a;
+      activeHi = b;
+      const CellState s = trySplit(c, change, touched);
+      activeLo = 0;
+      activeHi = 0xffffffffu;
+      if (s != CellState::Untouched) {
+        result = s;
+        break;
+      }
+    }
+    return result;
+  }
 
   CellState trySplit(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched) {
     const auto faces = facesOfCell(c);
@@ -804,8 +853,8 @@ struct Cutter::Impl {
       lcc.basic_link_alpha<0>(b0[k], b1[k]);
       setFlags(a0[k], !lcc.is_marked(x, m.forwardMark), cut);
       setFlags(a1[k], !lcc.is_marked(x0, m.forwardMark), cut);
-      setFlags(b0[k], !lcc.is_marked(y, m.forwardMark), cut);
-      setFlags(b1[k], !lcc.is_marked(y0, m.forwardMark), cut);
+      setFlags(b0[k], !lcc.is_marked(y, m.forwardMark), cut, true);
+      setFlags(b1[k], !lcc.is_marked(y0, m.forwardMark), cut, true);
       for (auto [nd, od] : {std::pair{a0[k], x}, {a1[k], x0}, {b0[k], y}, {b1[k], y0}}) {
         lcc.set_dart_attribute<0>(nd, lcc.attribute<0>(od));
         lcc.set_dart_attribute<1>(nd, lcc.attribute<1>(od));
@@ -864,6 +913,7 @@ struct Cutter::Impl {
 
   CutChange cutStep(const std::vector<SweptTriangle>& tris) {
     CutChange change;
+    ++stepCounter;
     std::set<std::uint32_t> candidates(pending.begin(), pending.end());
     for (const auto& t : orientBatch(tris)) {
       const std::size_t before = swept.size();
@@ -889,7 +939,7 @@ struct Cutter::Impl {
       for (std::uint32_t c : candidates) {
         if (!m.cellAlive[c])
           continue;
-        const CellState s = trySplit(c, change, touched);
+        const CellState s = trySplitPasses(c, change, touched);
         if (s == CellState::Waiting) {
           pending.insert(c);
           ++change.waitingCells;
@@ -964,16 +1014,16 @@ void Cutter::updateBody(BodyDef& b) const {
   }
 }
 
-std::size_t Cutter::countPieces() const {
+std::vector<int> Cutter::pieceOfCells() const {
   const Impl& I = *impl_;
   const std::size_t n = I.m.cellAlive.size();
   std::vector<int> piece(n, -1);
-  std::size_t pieces = 0;
+  int pieces = 0;
   for (std::uint32_t s = 0; s < n; ++s) {
     if (!I.m.cellAlive[s] || piece[s] >= 0)
       continue;
     std::vector<std::uint32_t> stack{s};
-    piece[s] = int(pieces);
+    piece[s] = pieces;
     while (!stack.empty()) {
       const std::uint32_t c = stack.back();
       stack.pop_back();
@@ -982,14 +1032,22 @@ std::size_t Cutter::countPieces() const {
           continue;
         const std::uint32_t o = I.m.cellOf(I.lcc.alpha<3>(d));
         if (piece[o] < 0) {
-          piece[o] = int(pieces);
+          piece[o] = pieces;
           stack.push_back(o);
         }
       }
     }
     ++pieces;
   }
-  return pieces;
+  return piece;
+}
+
+std::size_t Cutter::countPieces() const {
+  const std::vector<int> piece = pieceOfCells();
+  int most = -1;
+  for (int p : piece)
+    most = std::max(most, p);
+  return std::size_t(most + 1);
 }
 
 CutChange Cutter::exciseCells(const std::vector<std::uint32_t>& cells) {

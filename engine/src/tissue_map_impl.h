@@ -15,6 +15,8 @@ struct TissueMap::Impl {
   gm::LCC::size_type forwardMark = 0;
   /// Marks the darts of faces that a cut dissociated.
   gm::LCC::size_type cutMark = 0;
+  /// Marks the darts of the second side of each cut wall (see FaceTag::CutWallBack).
+  gm::LCC::size_type backMark = 0;
   /// Marks, in a face of more than three vertices, the forward dart to fan triangles from.
   gm::LCC::size_type apexMark = 0;
 
@@ -40,6 +42,7 @@ struct TissueMap::Impl {
     forwardMark = lcc.get_new_mark();
     cutMark = lcc.get_new_mark();
     apexMark = lcc.get_new_mark();
+    backMark = lcc.get_new_mark();
   }
 
   std::uint32_t particleOf(gm::Dart d) const { return lcc.attribute<0>(d)->info(); }

@@ -52,6 +52,11 @@ public:
     rs.background = f3(r.background);
     if (!r.lights.empty())
       rs.lightDir = f3(-r.lights.front().direction);
+    // Strain colours need the solver's MLS strain; without physics there is none to show.
+    strain_ = r.colorMode == RenderDef::ColorMode::Strain && sc.hasPhysics();
+    rs.heatMap = strain_;
+    rs.heatMin = 0.0f;
+    rs.heatMax = 0.1f; // Green strain; 10 % and above is the top of the scale
     try {
       renderer_ = std::make_unique<render::Renderer>(rs);
     } catch (const InputError&) {
@@ -94,7 +99,7 @@ public:
     for (std::size_t t = 0; t < s.triangles.size(); ++t) {
       for (int k = 0; k < 3; ++k)
         triangles_.push_back(s.triangles[t][k]);
-      colours_.push_back(s.triangleTag[t] == std::uint8_t(engine::FaceTag::CutWall) ? woundId_ : s.triangleTissue[t]);
+      colours_.push_back(engine::isCutWall(s.triangleTag[t]) ? woundId_ : s.triangleTissue[t]);
     }
     vertexCount_ = s.positions.size();
     positions_.resize(vertexCount_ * 3);
@@ -108,8 +113,10 @@ public:
     }
   }
 
+  bool wantsStrain() const override { return strain_; }
+
   void frame(int index, double t, const std::vector<float>& positions,
-             const std::vector<BladePose>& blades) override {
+             const std::vector<BladePose>& blades, const std::vector<float>& strain) override {
     const auto t0 = Clock::now();
     render::MeshView mesh;
     mesh.positions = positions.data();
@@ -117,12 +124,17 @@ public:
     mesh.triangles = triangles_.data();
     mesh.triangleCount = colours_.size();
     mesh.triangleColorId = colours_.data();
+    const bool withStrain = strain_ && strain.size() == vertexCount_;
+    if (withStrain)
+      mesh.scalar = strain.data();
     if (topologyDirty_) {
       renderer_->setMesh(mesh);
       topologyDirty_ = false;
       ++uploads_;
     } else {
       renderer_->updatePositions(positions.data());
+      if (withStrain)
+        renderer_->updateScalar(strain.data());
     }
     std::vector<render::OwnedMesh> placed;
     std::vector<render::MeshView> extra;
@@ -159,6 +171,7 @@ public:
                         {"png_flush_ms", flushMs},
                         {"topology_uploads", uploads_},
                         {"gl", renderer_->glInfo()},
+                        {"color_mode", strain_ ? "strain" : "tissue"},
                         {"warnings", warnings_}};
     if (!bladeMissing_.empty())
       r["warnings"].push_back("scalpel model not drawn: " + bladeMissing_);
@@ -216,7 +229,7 @@ private:
   std::vector<std::uint8_t> colours_;
   std::vector<float> positions_;
   std::size_t vertexCount_ = 0;
-  bool topologyDirty_ = true, boxSet_ = false;
+  bool topologyDirty_ = true, boxSet_ = false, strain_ = false;
   std::array<float, 3> boxMin_{}, boxMax_{};
   std::uint8_t woundId_ = 1, steelId_ = 2;
   int frames_ = 0, uploads_ = 0;

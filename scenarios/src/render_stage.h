@@ -20,8 +20,11 @@ public:
   virtual void setTopology(const engine::SurfaceMesh& surface) = 0;
   /// Draws frame @p index at time @p t with the boundary's current vertex positions (3 floats
   /// per vertex of the last setTopology mesh) and the blades' poses; queues the PNG.
+  /// @param[in] strain  per-vertex strain for `color_mode: strain` (empty: tissue colours)
   virtual void frame(int index, double t, const std::vector<float>& positions,
-                     const std::vector<BladePose>& blades) = 0;
+                     const std::vector<BladePose>& blades, const std::vector<float>& strain) = 0;
+  /// True when the scenario asks for strain colours.
+  virtual bool wantsStrain() const = 0;
   /// Waits for the PNG writer; returns what the report says of rendering (frames, timing,
   /// GL renderer, video).
   virtual nlohmann::json finish() = 0;

@@ -120,23 +120,11 @@ TriangleSoup sweptInsideTissue(const std::vector<engine::SweptTriangle>& swept,
 /// space), optionally only those in one tissue.
 TriangleSoup cutWalls(const engine::SurfaceMesh& s, int tissue = -1) {
   TriangleSoup out;
-  std::set<std::array<std::int64_t, 9>> seen;
   std::vector<std::int64_t> compact(s.positions.size(), -1);
   for (std::size_t t = 0; t < s.triangles.size(); ++t) {
     if (s.triangleTag[t] != std::uint8_t(engine::FaceTag::CutWall))
       continue;
     if (tissue >= 0 && s.triangleTissue[t] != tissue)
-      continue;
-    std::array<std::array<std::int64_t, 3>, 3> k;
-    for (int c = 0; c < 3; ++c)
-      for (int a = 0; a < 3; ++a)
-        k[c][a] = std::llround(s.positions[s.triangles[t][c]][a] * 1e6);
-    std::sort(k.begin(), k.end());
-    std::array<std::int64_t, 9> key;
-    for (int c = 0; c < 3; ++c)
-      for (int a = 0; a < 3; ++a)
-        key[c * 3 + a] = k[c][a];
-    if (!seen.insert(key).second)
       continue;
     std::array<std::uint32_t, 3> tri;
     for (int c = 0; c < 3; ++c) {
@@ -409,7 +397,14 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
     std::vector<BladePose> blades;
     for (const auto& ins : sc.instruments)
       blades.push_back(ins.trajectory.poseAt(t));
-    renderer->frame(frameIndex, t, currentPositions(surface), blades);
+    std::vector<float> strain;
+    if (solver && renderer->wantsStrain()) {
+      const std::vector<double> perParticle = solver->strain();
+      strain.reserve(surface.vertexParticle.size());
+      for (std::uint32_t p : surface.vertexParticle)
+        strain.push_back(p < perParticle.size() ? float(perParticle[p]) : 0.0f);
+    }
+    renderer->frame(frameIndex, t, currentPositions(surface), blades, strain);
     frameTimes.push_back({frameIndex, t});
     ++frameIndex;
     renderMs += msSince(r0);
@@ -449,9 +444,15 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
               noGoFirst[tissueOf[c]] = tb;
         if (solver) {
           const auto b0 = Clock::now();
+          const std::size_t oldCount = body.particleCount();
           cutter.updateBody(body);
           engine::TopologyChange tc;
-          tc.newParticleSources = ch.newParticleSource;
+          // A particle split off one created in this same cut starts where that one's source is.
+          for (std::uint32_t src : ch.newParticleSource) {
+            while (src >= oldCount)
+              src = tc.newParticleSources[src - oldCount];
+            tc.newParticleSources.push_back(src);
+          }
           tc.changedCells = ch.changedCells;
           tc.removedCells = ch.removedCells;
           for (std::size_t k = 0; k < ch.newCells.size(); ++k)
@@ -510,8 +511,33 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
       }
       return in;
     };
-    const engine::CutChange ch = cutter.excise(inside);
-    report["excision"] = {{"removed_cells", ch.removedCells.size()}};
+    // Remove the pieces the cuts freed that lie in the region (by volume), never the largest.
+    const std::vector<int> piece = cutter.pieceOfCells();
+    std::map<int, std::pair<double, double>> volumeInOut; // piece -> (inside, total) mm^3
+    const std::vector<double>& cellVolume = map.cellVolumes();
+    for (std::uint32_t c = 0; c < piece.size(); ++c) {
+      if (piece[c] < 0)
+        continue;
+      auto& [in, all] = volumeInOut[piece[c]];
+      all += cellVolume[c];
+      if (inside(cutter.cellCentroid(c)))
+        in += cellVolume[c];
+    }
+    int largest = -1;
+    for (const auto& [p, v] : volumeInOut)
+      if (largest < 0 || v.second > volumeInOut[largest].second)
+        largest = p;
+    std::vector<std::uint32_t> doomed;
+    double removedVolume = 0;
+    for (std::uint32_t c = 0; c < piece.size(); ++c)
+      if (piece[c] >= 0 && piece[c] != largest && volumeInOut[piece[c]].first > 0.5 * volumeInOut[piece[c]].second) {
+        doomed.push_back(c);
+        removedVolume += cellVolume[c];
+      }
+    const engine::CutChange ch = cutter.exciseCells(doomed);
+    report["excision"] = {{"removed_cells", ch.removedCells.size()}, {"removed_volume_mm3", removedVolume}};
+    if (doomed.empty())
+      warnings.push_back("cut.excise: no piece inside the region was cut free, so nothing was removed");
     surfaceStale = true;
     plan.ms["excise"] = msSince(e0);
   }

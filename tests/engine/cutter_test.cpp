@@ -92,18 +92,22 @@ TEST(Cutter, SplitModeCutsAtTheBladeNotAtCellFaces) {
   const CutChange ch = cutter.cut(planeSweep(4.3, -1, 6, -1, 4, 1).front());
   EXPECT_EQ(ch.splitCells, 5u * 3u);
   const SurfaceMesh s = map.boundary();
-  double wallArea = 0;
+  double wallArea = 0, frontArea = 0;
   for (std::size_t t = 0; t < s.triangles.size(); ++t) {
-    if (s.triangleTag[t] != std::uint8_t(FaceTag::CutWall))
+    if (!isCutWall(s.triangleTag[t]))
       continue;
+    const bool front = s.triangleTag[t] == std::uint8_t(FaceTag::CutWall);
     const auto& tri = s.triangles[t];
     for (int k = 0; k < 3; ++k)
       EXPECT_NEAR(s.positions[tri[k]].x(), 4.3, 1e-9);
-    wallArea += 0.5 * (s.positions[tri[1]] - s.positions[tri[0]])
-                          .cross(s.positions[tri[2]] - s.positions[tri[0]])
-                          .norm();
+    const double a = 0.5 * (s.positions[tri[1]] - s.positions[tri[0]])
+                               .cross(s.positions[tri[2]] - s.positions[tri[0]])
+                               .norm();
+    wallArea += a;
+    frontArea += front ? a : 0.0;
   }
-  EXPECT_NEAR(wallArea, 2 * 5 * 3, 1e-9);
+  EXPECT_NEAR(wallArea, 2 * 5 * 3, 1e-9); // both sides of the wall
+  EXPECT_NEAR(frontArea, 5 * 3, 1e-9);    // one side, tagged CutWall
 }
 
 TEST(Cutter, ManySmallStepsGiveTheSameTopologyAsOne) {

@@ -84,6 +84,8 @@ public:
 
   /// Connected pieces of tissue (cells joined through sewn faces).
   std::size_t countPieces() const;
+  /// The piece of every cell (0, 1, ... in order of their lowest cell; -1 for removed cells).
+  std::vector<int> pieceOfCells() const;
   /// All swept triangles so far.
   const std::vector<SweptTriangle>& sweptSurface() const;
 

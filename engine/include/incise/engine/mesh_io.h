@@ -16,7 +16,8 @@ struct PointScalars {
 };
 
 /// Writes @p mesh to @p path; the format follows the extension (.vtp, .ply, .obj).
-/// VTP and PLY carry per-triangle "tissue" and "face_tag" (0 surface, 1 cut wall) and the
+/// VTP and PLY carry per-triangle "tissue" and "face_tag" (0 surface, 1 cut wall, 2 the other
+/// side of a cut wall) and the
 /// per-vertex "particle" id. Throws InputError for an unknown extension or an unwritable path.
 /// @param[in] mesh     triangles over a compact vertex list (positions in mm)
 /// @param[in] path     output file

@@ -35,8 +35,11 @@ struct MeshOptions {
 /// What a face of the boundary is.
 enum class FaceTag : std::uint8_t {
   Surface = 0, ///< the marching-cubes surface of the tissue
-  CutWall = 1, ///< a face dissociated by a cut
+  CutWall = 1,     ///< a face dissociated by a cut (the side facing the cut's '+' side)
+  CutWallBack = 2, ///< the other side of the same cut (coincides with a CutWall in rest space)
 };
+/// True for either side of a cut wall.
+inline bool isCutWall(std::uint8_t tag) { return tag == 1 || tag == 2; }
 
 /// The boundary of the map as triangles over a compact vertex list.
 struct SurfaceMesh {
@@ -109,6 +112,8 @@ public:
   const std::vector<Material>& materials() const;
   /// Tissue index of every cell (removed cells keep theirs).
   const std::vector<std::uint8_t>& cellTissues() const;
+  /// Volume of every cell, mm^3 (0 for removed cells).
+  const std::vector<double>& cellVolumes() const;
 
   struct Impl;
   Impl& impl() { return *impl_; }

@@ -1,4 +1,4 @@
-// A surgery scenario as parsed and validated from YAML (the schema is scenarios/SCHEMA.md).
+// A surgery scenario as parsed and validated from YAML (the schema is in README.md, "Scenario schema").
 //
 // A Scenario is built once by the parser and then only read: every consumer (stage planning,
 // the run loop, the scorer, the report) takes it as `const Scenario&`. All lengths are mm,
