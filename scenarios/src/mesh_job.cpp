@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <sstream>
 
 #include "incise/base/atomic_file.h"
@@ -169,8 +170,16 @@ nlohmann::json runMeshJob(const MeshJob& job) {
   if (!job.outMesh.empty())
     engine::writeSurfaceMesh(surface, job.outMesh);
   timing["export"] = msSince(t0);
-  if (!job.statsPath.empty())
-    writeFileAtomically(job.statsPath, [&](std::ostream& o) { o << stats.dump(2) << '\n'; });
+  if (!job.statsPath.empty()) {
+    try {
+      writeFileAtomically(job.statsPath, [&](std::ostream& o) { o << stats.dump(2) << '\n'; });
+    } catch (...) {
+      // A failed job leaves no output: take the mesh back.
+      if (!job.outMesh.empty())
+        std::remove(job.outMesh.c_str());
+      throw;
+    }
+  }
   return stats;
 }
 

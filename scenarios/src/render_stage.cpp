@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 
 #include "incise/base/error.h"
 
@@ -101,6 +102,22 @@ public:
         triangles_.push_back(s.triangles[t][k]);
       colours_.push_back(engine::isCutWall(s.triangleTag[t]) ? woundId_ : s.triangleTissue[t]);
     }
+    // The wound's lips: edges between a cut wall and the tissue surface. Drawn as lines so a
+    // cut shows even where the tissue does not deform (no physics) and the walls touch.
+    lips_.clear();
+    std::map<std::pair<std::uint32_t, std::uint32_t>, int> edgeKind; // bit 1 surface, bit 2 wall
+    for (std::size_t t = 0; t < s.triangles.size(); ++t) {
+      const int kind = engine::isCutWall(s.triangleTag[t]) ? 2 : 1;
+      for (int k = 0; k < 3; ++k) {
+        std::uint32_t a = s.triangles[t][k], b = s.triangles[t][(k + 1) % 3];
+        if (a > b)
+          std::swap(a, b);
+        edgeKind[{a, b}] |= kind;
+      }
+    }
+    for (const auto& [e, kind] : edgeKind)
+      if (kind == 3)
+        lips_.push_back(e);
     vertexCount_ = s.positions.size();
     positions_.resize(vertexCount_ * 3);
     for (std::size_t i = 0; i < vertexCount_; ++i)
@@ -152,7 +169,16 @@ public:
     if (index == 0)
       for (const auto& w : render::cameraWarnings(cam, boxMin_, boxMax_, float(sc_.render->width) / float(sc_.render->height)))
         warnings_.push_back(w);
-    render::Image img = renderer_->draw(cam, extra, lines_);
+    std::vector<render::Polyline> lines = lines_;
+    for (const auto& [a, b] : lips_) {
+      render::Polyline l;
+      l.points = {positions[3 * a], positions[3 * a + 1], positions[3 * a + 2],
+                  positions[3 * b], positions[3 * b + 1], positions[3 * b + 2]};
+      l.color = {0.62f, 0.05f, 0.08f};
+      l.widthPx = 2.0f;
+      lines.push_back(std::move(l));
+    }
+    render::Image img = renderer_->draw(cam, extra, lines);
     char name[32];
     std::snprintf(name, sizeof name, "frame_%05d.png", index);
     queue_.push(std::move(img), (std::filesystem::path(dir_) / name).string());
@@ -225,6 +251,7 @@ private:
   render::OwnedMesh blade_;
   std::string bladeMissing_;
   std::vector<render::Polyline> lines_;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> lips_;
   std::vector<std::uint32_t> triangles_;
   std::vector<std::uint8_t> colours_;
   std::vector<float> positions_;

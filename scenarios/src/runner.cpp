@@ -206,6 +206,13 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
     throw InputError(out.string() + ": already exists; choose another --out directory or pass "
                      "--force to replace it");
   std::error_code ec;
+  // The highest folder this run creates, removed again if the run fails.
+  fs::path createdTop;
+  for (fs::path p = out.parent_path(); !p.empty() && !fs::exists(p); p = p.parent_path()) {
+    createdTop = p;
+    if (p == p.parent_path())
+      break;
+  }
   fs::create_directories(out.parent_path(), ec);
   const fs::path stage = stagingDir(out);
   fs::remove_all(stage, ec);
@@ -213,15 +220,22 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
     throw InputError(out.string() + ": cannot create the output directory (" + ec.message() +
                      "); check that its parent is writable");
   struct Cleanup {
-    fs::path p;
+    fs::path p, createdTop;
     bool keep = false;
     ~Cleanup() {
-      if (!keep) {
-        std::error_code e;
-        fs::remove_all(p, e);
-      }
+      if (keep)
+        return;
+      std::error_code e;
+      fs::remove_all(p, e);
+      if (createdTop.empty())
+        return;
+      // Only folders this run made and left empty.
+      for (auto it = fs::recursive_directory_iterator(createdTop, e); !e && it != fs::recursive_directory_iterator(); ++it)
+        if (!it->is_directory())
+          return;
+      fs::remove_all(createdTop, e);
     }
-  } cleanup{stage};
+  } cleanup{stage, createdTop};
 
   const int threads = options.threads >= 0 ? options.threads : sc.simulation.threads;
   std::unique_ptr<tbb::global_control> threadLimit;

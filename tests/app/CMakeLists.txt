@@ -1,0 +1,9 @@
+# End-to-end tests of the incise command line (they run the built binary) and of the
+# scenario runner on small scenes.
+incise_add_test(NAME app_test SOURCES main_test.cpp run_test.cpp LIBS nlohmann_json::nlohmann_json)
+target_compile_definitions(app_test PRIVATE INCISE_BIN="$<TARGET_FILE:incise>")
+add_dependencies(app_test incise)
+
+# Its own process: it checks that a run without a render section never maps libEGL, which
+# anything else loading EGL in the same process would spoil.
+incise_add_test(NAME app_no_egl_test SOURCES no_egl_run_test.cpp LIBS incise_scenarios)

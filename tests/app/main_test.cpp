@@ -1,0 +1,385 @@
+// The incise command line end to end: bad input is refused with exit code 2, a message that
+// names the file or field, and nothing left behind; output directories are never half
+// written; the built-in default scenario validates and runs.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <vector>
+
+#include "../volumes/volume_test_files.h"
+#include "app_test_util.h"
+
+using namespace incise::apptest;
+
+namespace {
+
+#define EXPECT_CONTAINS(haystack, needle) \
+  EXPECT_NE(std::string(haystack).find(needle), std::string::npos) << "in: " << (haystack)
+
+/// Checks the shape every refused command shares: exit code 2 and an "error: " line.
+void expectRefused(const CommandResult& r) {
+  EXPECT_EQ(r.exitCode, 2) << "stdout: " << r.out << "\nstderr: " << r.err;
+  EXPECT_EQ(r.err.rfind("error: ", 0), 0u) << r.err;
+}
+
+/// Checks that a failed command left nothing in @p dir but the files in @p keep.
+void expectOnly(const fs::path& dir, const std::vector<std::string>& keep) {
+  std::vector<std::string> found;
+  for (const auto& e : fs::directory_iterator(dir))
+    found.push_back(e.path().filename().string());
+  std::sort(found.begin(), found.end());
+  std::vector<std::string> want = keep;
+  std::sort(want.begin(), want.end());
+  EXPECT_EQ(found, want);
+  EXPECT_TRUE(leftovers(dir).empty());
+}
+
+} // namespace
+
+// ---- incise mesh ---------------------------------------------------------------------------
+
+TEST(MeshCommand, MissingFileIsRefusedAndNamed) {
+  const fs::path dir = testDir();
+  const fs::path missing = dir / "missing.nii";
+  const auto r = runIncise("mesh " + shellQuote(missing.string()) + " --iso 0 --out " +
+                               shellQuote((dir / "m.vtp").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, missing.string());
+  expectOnly(dir, {});
+}
+
+TEST(MeshCommand, UnknownVolumeExtensionIsRefused) {
+  const fs::path dir = testDir();
+  writeText(dir / "volume.xyz", "not a volume");
+  const auto r = runIncise("mesh " + shellQuote((dir / "volume.xyz").string()) +
+                               " --iso 0 --out " + shellQuote((dir / "m.vtp").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "volume.xyz");
+  EXPECT_CONTAINS(r.err, ".nii"); // the known formats are listed
+  expectOnly(dir, {"volume.xyz"});
+}
+
+TEST(MeshCommand, UnknownMeshExtensionIsRefused) {
+  const fs::path dir = testDir();
+  const auto r = runIncise("mesh 'phantom:sphere?radius=4&spacing=2' --iso 500 --out " +
+                               shellQuote((dir / "m.stl").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "m.stl");
+  EXPECT_CONTAINS(r.err, ".vtp");
+  expectOnly(dir, {});
+}
+
+TEST(MeshCommand, IsoOutsideTheDataRangeGivesTheRange) {
+  const fs::path dir = testDir();
+  // The sphere phantom holds exactly 0 (outside) to 1000 (inside).
+  const auto r = runIncise("mesh 'phantom:sphere?radius=4&spacing=2' --iso 5000 --out " +
+                               shellQuote((dir / "m.vtp").string()) + " --stats " +
+                               shellQuote((dir / "s.json").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "phantom:sphere?radius=4&spacing=2");
+  EXPECT_CONTAINS(r.err, "iso value 5000");
+  EXPECT_CONTAINS(r.err, "0 to 1000");
+  expectOnly(dir, {});
+}
+
+TEST(MeshCommand, MalformedRoiIsRefused) {
+  const fs::path dir = testDir();
+  for (const std::string roi : {"1,2,3", "0,0,0,1,1,x", "0,0,0,0,5,5"}) {
+    const auto r = runIncise("mesh 'phantom:sphere?radius=4&spacing=2' --iso 500 --roi " +
+                                 shellQuote(roi) + " --out " + shellQuote((dir / "m.vtp").string()),
+                             dir);
+    expectRefused(r);
+    EXPECT_CONTAINS(r.err, "--roi");
+  }
+  expectOnly(dir, {});
+}
+
+TEST(MeshCommand, ZeroSpacingIsRefused) {
+  const fs::path dir = testDir();
+  const auto r = runIncise("mesh 'phantom:sphere?radius=4&spacing=2' --iso 500 --spacing 0 --out " +
+                               shellQuote((dir / "m.vtp").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "--spacing");
+  expectOnly(dir, {});
+}
+
+TEST(MeshCommand, SmallPhantomMeshesAndWritesItsFiles) {
+  // The positive case the refusals above are measured against.
+  const fs::path dir = testDir();
+  const auto r = runIncise("mesh 'phantom:sphere?radius=4&spacing=2' --iso 500 --out " +
+                               shellQuote((dir / "m.vtp").string()) + " --stats " +
+                               shellQuote((dir / "s.json").string()),
+                           dir);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_TRUE(fs::is_regular_file(dir / "m.vtp"));
+  const auto stats = readJson(dir / "s.json");
+  EXPECT_GT(stats["cells"].get<int>(), 0);
+  EXPECT_TRUE(stats["valid"].get<bool>());
+  EXPECT_TRUE(stats["closed"].get<bool>());
+  expectOnly(dir, {"m.vtp", "s.json"});
+}
+
+TEST(MeshCommand, UnwritableStatsLeavesNoMeshBehind) {
+  // The mesh and the statistics are one result: when the statistics cannot be written the
+  // command fails, and the mesh it wrote first must not stay behind as if it had succeeded.
+  const fs::path dir = testDir();
+  const auto r = runIncise("mesh 'phantom:sphere?radius=4&spacing=2' --iso 500 --out " +
+                               shellQuote((dir / "m.vtp").string()) + " --stats " +
+                               shellQuote((dir / "no-such-dir" / "s.json").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "s.json");
+  expectOnly(dir, {});
+}
+
+// ---- incise inspect ------------------------------------------------------------------------
+
+TEST(InspectCommand, TruncatedNiftiIsRefused) {
+  const fs::path dir = testDir();
+  using namespace incise::volumes::testing;
+  NiftiHeader h;
+  h.dim = {3, 10, 10, 10, 1, 1, 1, 1}; // 1000 int16 voxels: 2000 bytes promised
+  Bytes b = niftiHeaderBytes(h);
+  b.resize(b.size() + 100, 0); // only 100 present
+  const fs::path file = dir / "short.nii";
+  writeFile(file.string(), b);
+  const auto r = runIncise("inspect " + shellQuote(file.string()), dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "short.nii");
+  EXPECT_CONTAINS(r.err, "truncated");
+  EXPECT_TRUE(r.out.empty()) << r.out;
+}
+
+TEST(InspectCommand, CompleteNiftiIsDescribed) {
+  const fs::path dir = testDir();
+  using namespace incise::volumes::testing;
+  NiftiHeader h;
+  h.dim = {3, 4, 3, 2, 1, 1, 1, 1};
+  Bytes b = niftiHeaderBytes(h);
+  for (int i = 0; i < 24; ++i)
+    put<std::int16_t>(b, std::int16_t(i * 10), false);
+  writeFile((dir / "ok.nii").string(), b);
+  const auto r = runIncise("inspect --json " + shellQuote((dir / "ok.nii").string()), dir);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["format"], "nifti");
+  EXPECT_EQ(j["dims"], nlohmann::json({4, 3, 2}));
+  EXPECT_EQ(j["stats"]["max"].get<double>(), 230.0); // voxel 23 holds 230
+}
+
+// ---- incise validate -----------------------------------------------------------------------
+
+namespace {
+
+const char* kSmallScenario = R"(name: small
+volume:
+  source: "phantom:slab?x=20&y=20&z=10&spacing=2"
+tissues:
+  - name: tissue
+    iso: 500
+    material: {stiffness: 0.5}
+simulation:
+  spacing_mm: 2
+  dt: 0.1
+  steps: 2
+instruments:
+  - trajectory:
+      keyframes:
+        - {t: 0, tip: [0, 0, 8], direction: [0, 0, -1], normal: [0, 1, 0]}
+        - {t: 0.2, tip: [0, 0, 3]}
+)";
+
+/// kSmallScenario with 1-based line @p line replaced by @p text.
+std::string smallWithLine(int line, const std::string& text) {
+  std::istringstream in(kSmallScenario);
+  std::string out, l;
+  for (int i = 1; std::getline(in, l); ++i)
+    out += (i == line ? text : l) + "\n";
+  return out;
+}
+
+} // namespace
+
+TEST(ValidateCommand, SmallScenarioIsValid) {
+  const fs::path dir = testDir();
+  writeText(dir / "small.yaml", kSmallScenario);
+  const auto r = runIncise("validate " + shellQuote((dir / "small.yaml").string()), dir);
+  EXPECT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_CONTAINS(r.out, "small.yaml: valid");
+}
+
+TEST(ValidateCommand, MalformedYamlGivesFileAndPosition) {
+  const fs::path dir = testDir();
+  writeText(dir / "bad.yaml", "name: x\nvolume:\n  source: a\n bad: 1\n");
+  const auto r = runIncise("validate " + shellQuote((dir / "bad.yaml").string()), dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "bad.yaml:4:2: invalid YAML");
+}
+
+TEST(ValidateCommand, UnknownKeySuggestsTheNearest) {
+  const fs::path dir = testDir();
+  writeText(dir / "typo.yaml", smallWithLine(9, "  spcing_mm: 2"));
+  const auto r = runIncise("validate " + shellQuote((dir / "typo.yaml").string()), dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "typo.yaml:9:3: simulation.spcing_mm is not a known key; did you mean spacing_mm?");
+}
+
+TEST(ValidateCommand, OutOfRangeValueGivesFileLineAndColumn) {
+  const fs::path dir = testDir();
+  writeText(dir / "range.yaml", smallWithLine(7, "    material: {stiffness: 1.5}"));
+  const auto r = runIncise("validate " + shellQuote((dir / "range.yaml").string()), dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "range.yaml:7:27: tissues[0].material.stiffness must be in (0, 1], got 1.5");
+}
+
+TEST(ValidateCommand, BadOverrideIsNamed) {
+  const fs::path dir = testDir();
+  writeText(dir / "small.yaml", kSmallScenario);
+  const auto r = runIncise("validate " + shellQuote((dir / "small.yaml").string()) +
+                               " --set simulation.dt=5",
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "simulation.dt");
+  EXPECT_CONTAINS(r.err, "got 5");
+}
+
+// ---- incise run: refusals --------------------------------------------------------------------
+
+namespace {
+
+/// Runs @p scenario into dir/out and checks the refusal: exit 2, @p expected in the message,
+/// no output directory and nothing unfinished in dir.
+void expectRunRefused(const fs::path& dir, const std::string& scenario, const std::string& expected,
+                      const std::string& extra = "") {
+  writeText(dir / "s.yaml", scenario);
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                               shellQuote((dir / "out").string()) + " " + extra,
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, expected);
+  EXPECT_FALSE(fs::exists(dir / "out"));
+  expectOnly(dir, {"s.yaml"});
+}
+
+} // namespace
+
+TEST(RunCommand, KeyframesOutOfOrderAreRefused) {
+  const fs::path dir = testDir();
+  expectRunRefused(dir, smallWithLine(16, "        - {t: 0, tip: [0, 0, 3]}"),
+                   "s.yaml:16:15: instruments[0].trajectory.keyframes[1].t must be greater than the "
+                   "previous keyframe's t (0), got 0");
+}
+
+TEST(RunCommand, ZeroBladeLengthIsRefused) {
+  const fs::path dir = testDir();
+  expectRunRefused(dir, smallWithLine(13, "  - blade: {length_mm: 0}\n    trajectory:"),
+                   "s.yaml:13:24: instruments[0].blade.length_mm must be > 0, got 0");
+}
+
+TEST(RunCommand, TargetOutsideTheVolumeIsRefused) {
+  // The slab's volume spans x -18..18 mm (10 mm plus a 4-sample ramp margin): x = 60 is outside.
+  const fs::path dir = testDir();
+  expectRunRefused(dir, std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n",
+                   "target.path[1]");
+}
+
+TEST(RunCommand, ExistingOutputIsRefusedWithoutForceAndReplacedWithIt) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  writeText(dir / "out" / "old.txt", "from an earlier run");
+  const std::string cmd = "run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                          shellQuote((dir / "out").string());
+  const auto refused = runIncise(cmd, dir);
+  expectRefused(refused);
+  EXPECT_CONTAINS(refused.err, "already exists");
+  EXPECT_CONTAINS(refused.err, "--force");
+  EXPECT_TRUE(fs::exists(dir / "out" / "old.txt")); // untouched
+  EXPECT_FALSE(fs::exists(dir / "out" / "report.json"));
+
+  const auto forced = runIncise(cmd + " --force", dir);
+  ASSERT_EQ(forced.exitCode, 0) << forced.err;
+  EXPECT_FALSE(fs::exists(dir / "out" / "old.txt")); // replaced, not merged
+  EXPECT_TRUE(fs::is_regular_file(dir / "out" / "report.json"));
+  expectOnly(dir, {"s.yaml", "out"});
+}
+
+TEST(RunCommand, FailedForcedRunKeepsTheOldOutput) {
+  // --force replaces the old directory only with a finished run.
+  const fs::path dir = testDir();
+  writeText(dir / "out" / "old.txt", "from an earlier run");
+  writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n");
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --force --out " +
+                               shellQuote((dir / "out").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_TRUE(fs::exists(dir / "out" / "old.txt"));
+  expectOnly(dir, {"s.yaml", "out"});
+}
+
+TEST(RunCommand, UnwritableOutputLocationIsRefused) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  writeText(dir / "file", "a regular file, not a directory");
+  const fs::path out = dir / "file" / "out";
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                               shellQuote(out.string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, out.string());
+  EXPECT_TRUE(fs::is_regular_file(dir / "file"));
+  expectOnly(dir, {"s.yaml", "file"});
+}
+
+TEST(RunCommand, FailedRunCreatesNoParentDirectories) {
+  // A refused run leaves the file system as it found it, parents of --out included.
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n");
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                               shellQuote((dir / "a" / "b" / "out").string()),
+                           dir);
+  expectRefused(r);
+  EXPECT_FALSE(fs::exists(dir / "a" / "b" / "out"));
+  expectOnly(dir, {"s.yaml"});
+}
+
+TEST(RunCommand, MissingOutIsAUsageError) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()), dir);
+  EXPECT_EQ(r.exitCode, 2);
+  EXPECT_CONTAINS(r.err, "--out");
+}
+
+// ---- the built-in default scenario -----------------------------------------------------------
+
+TEST(DefaultScenario, ValidatesWithoutArguments) {
+  const fs::path dir = testDir();
+  const auto r = runIncise("validate", dir);
+  EXPECT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_CONTAINS(r.out, "default.yaml: valid");
+  EXPECT_CONTAINS(r.out, "360 steps");
+}
+
+TEST(DefaultScenario, RunsWithoutAScenarioArgument) {
+  const fs::path dir = testDir();
+  const auto r = runIncise("run --out " + shellQuote((dir / "out").string()) +
+                               " --set simulation.steps=3 --set simulation.spacing_mm=2 --set 'render=~'",
+                           dir);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_CONTAINS(r.out, "scenario default");
+  const auto report = readJson(dir / "out" / "report.json");
+  EXPECT_EQ(report["scenario"]["name"], "default");
+  const std::string file = report["scenario"]["file"].get<std::string>();
+  EXPECT_EQ(fs::path(file).filename(), "default.yaml") << file;
+  EXPECT_EQ(report["timing"]["steps"], 3);
+  EXPECT_NEAR(report["volume"]["cell_size_mm"].get<double>(), 2.0, 1e-9);
+  EXPECT_TRUE(report["stability"].is_object()); // the default scenario has physics
+  EXPECT_TRUE(fs::is_regular_file(dir / "out" / "report.html"));
+  EXPECT_FALSE(fs::exists(dir / "out" / "frames"));
+  expectOnly(dir, {"out"});
+}
