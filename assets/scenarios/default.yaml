@@ -35,11 +35,17 @@ simulation:
   spacing_mm: 1
   dt: 0.016666666666666666      # 60 steps per second
   steps: 360                    # 6 s: plunge 1 s, cut 4 s, withdraw 1 s
-  substeps: 1
-  iterations: 4
+  # Shape matching passes move a particle only part of the way to goals that follow the pins,
+  # so a pinned body's sag under gravity shrinks with the number of passes, but with the
+  # square of the substep length (gravity's pull per substep is g h^2) and of the cluster
+  # size. 4 iterations of 1 substep with 4 mm clusters let the pad sink 15-20 mm and invert
+  # a sixth of the fits; 8 substeps of 1 iteration with 12 mm clusters cost no more per step
+  # (larger clusters overlap less) and hold the pad within about a millimetre.
+  substeps: 8
+  iterations: 1
   gravity: [0, 0, -9810]
   physics:
-    cluster_radius_mm: 4
+    cluster_radius_mm: 12        # see substeps above: the cluster size sets how stiff the pad is at its own scale
     pins:                       # the pad's sides and bottom are held, as on a training board
       - {plane: {point: [-38, 0, 0], normal: [1, 0, 0]}, side: negative}
       - {plane: {point: [38, 0, 0], normal: [1, 0, 0]}, side: positive}

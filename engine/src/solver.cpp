@@ -116,8 +116,6 @@ void validateOptions(const SolverOptions& o) {
   if (!(o.aqqClampRatio >= 0.0 && o.aqqClampRatio < 1.0)) fail("aqqClampRatio must be in [0, 1)");
   if (!(o.pinnedMassScale >= 1.0) || !std::isfinite(o.pinnedMassScale))
     fail("pinnedMassScale must be >= 1 (1e3 is typical)");
-  if (!(o.chebyshevRho >= 0.0 && o.chebyshevRho < 1.0))
-    fail("chebyshevRho must be in [0, 1) (0.95 is typical, 0 turns the acceleration off)");
 }
 
 } // namespace
@@ -507,12 +505,8 @@ void Solver::fitClusters() {
   });
 }
 
-void Solver::applyGoals(double omega) {
-  // omega == 1 is the plain pass. Otherwise the Chebyshev step blends the plain result with
-  // the positions one pass back: x_k+1 = omega (x^_k+1 - x_k-1) + x_k-1, fused into this
-  // pass so it costs no extra sweep (xIter_ holds x_k-1 on entry and x_k on exit).
+void Solver::applyGoals() {
   const std::size_t np = x_.size();
-  const bool chebyshev = omega != 1.0;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
       if (pinnedFlag_[p]) continue;
@@ -523,14 +517,7 @@ void Solver::applyGoals(double omega) {
         if (c.alpha == 0.0) continue; // failed fit: no goal
         dx += (memWeight_[m] * c.alpha) * (c.T * memQ_[m] + c.xc - xp);
       }
-      if (chebyshev) {
-        const Eigen::Vector3d back = xIter_[p];
-        xIter_[p] = xp;
-        x_[p] = back + omega * (xp + dx - back);
-      } else {
-        xIter_[p] = xp;
-        x_[p] = xp + dx;
-      }
+      x_[p] = xp + dx;
     }
   });
 }
@@ -641,7 +628,6 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
   const double vmax = speedLimit_;
   const std::size_t nanLimit =
       std::max<std::size_t>(16, static_cast<std::size_t>(options_.nanRerunFraction * static_cast<double>(np)));
-  xIter_.resize(np);
   for (int s = 0; s < substeps; ++s) {
     xPrev_ = x_;
     const double frac = static_cast<double>(s + 1) / substeps;
@@ -656,17 +642,10 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
     for (std::size_t k = 0; k < pinned_.size(); ++k)
       x_[pinned_[k]] = pinStart_[k] + frac * (pinTarget_[k] - pinStart_[k]);
     std::size_t inverted = 0;
-    // Chebyshev weights (Wang 2015, "A Chebyshev semi-iterative approach for accelerating
-    // projective and position-based dynamics"): omega_1 = 1, omega_2 = 2 / (2 - rho^2),
-    // omega_k+1 = 4 / (4 - rho^2 omega_k). They restart every substep (each substep is a new
-    // problem).
-    const double rho2 = options_.chebyshevRho * options_.chebyshevRho;
-    double omega = 1.0;
     for (int it = 0; it < options_.iterations; ++it) {
-      if (rho2 > 0.0) omega = it == 0 ? 1.0 : (it == 1 ? 2.0 / (2.0 - rho2) : 4.0 / (4.0 - rho2 * omega));
       fitClusters();
       for (const auto& c : clusters_) inverted += c.inverted ? 1 : 0;
-      applyGoals(omega);
+      applyGoals();
     }
     counters_.invertedClusters += inverted;
     const double invH = 1.0 / h;

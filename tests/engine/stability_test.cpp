@@ -268,3 +268,69 @@ TEST(Stability, StiffnessChangeMidRun) {
 
 } // namespace
 } // namespace incise::engine
+
+namespace incise::engine {
+namespace {
+
+// A 30 x 30 x 10 mm block of 1 mm cells, stiffness 0.7, its bottom face pinned, under
+// gravity for 2 s at dt 1/60. Returns the largest displacement (mm); the inverted fits and
+// the fits done are written out.
+double pinnedBlockSag(int iterations, int substeps, double radius, std::size_t* outInverted,
+                      std::size_t* outFits) {
+  const std::array<int, 3> cells{30, 30, 10};
+  Material m;
+  m.stiffness = 0.7;
+  m.density = 1.1e-3;
+  const BodyDef body = makeLatticeBody(cells, 1.0, m);
+  SolverOptions o;
+  o.iterations = iterations;
+  o.substeps = substeps;
+  o.clusters.radius = radius;
+  Solver s(body, o);
+  std::vector<std::uint32_t> bottom;
+  for (int j = 0; j <= cells[1]; ++j)
+    for (int i = 0; i <= cells[0]; ++i) bottom.push_back(latticeParticleId(cells, i, j, 0));
+  s.setPinned(bottom);
+  const int steps = 120;
+  for (int i = 0; i < steps; ++i) s.step();
+  double maxDisplacement = 0.0;
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    maxDisplacement = std::max(maxDisplacement, (s.positions()[p] - body.restPositions[p]).norm());
+  *outInverted = s.counters().invertedClusters;
+  *outFits = s.clusterCount() * static_cast<std::size_t>(iterations * substeps * steps);
+  return maxDisplacement;
+}
+
+// The settings of the default scenario (assets/scenarios/default.yaml). A stiff block resting
+// on a pinned bottom barely moves: an elastic block of height H = 10 mm and Young's modulus E
+// sags rho g H^2 / (2 E) under its own weight, 0.05 mm for E = 10 kPa (soft tissue is
+// 10..100 kPa). Shape matching is softer than that, but at stiffness 0.7 its sag must stay a
+// small part of a cell: 0.5 mm. The old default (4 iterations, 1 substep, 4 mm clusters) sank
+// 26 mm here with a third of its fits inverted.
+TEST(Stability, PinnedBlockUnderGravityHoldsItsShape) {
+  std::size_t inverted = 0, fits = 0;
+  const double sag = pinnedBlockSag(1, 8, 12.0, &inverted, &fits);
+  std::cout << "[pinned block, 8 substeps x 1 iteration, 12 mm clusters] max displacement "
+            << sag << " mm, inverted fits " << inverted << " of " << fits << "\n";
+  EXPECT_LT(sag, 0.5);
+  // Nothing here is compressed past a cell, so no fit may come out inverted.
+  EXPECT_EQ(inverted, 0u);
+}
+
+// Why substeps beat iterations: a pass moves a particle towards goals that follow the pins
+// only a fraction of the way, so a smooth sag needs many passes to undo, while gravity's
+// pull per substep, g h^2, falls with the square of the substep length. At the same cost
+// (4 passes per step), 4 substeps of 1 iteration sag far less than 1 substep of 4.
+TEST(Stability, SubstepsHoldAPinnedBlockBetterThanIterationsAtTheSameCost) {
+  std::size_t inv4 = 0, fits4 = 0, invSub = 0, fitsSub = 0;
+  const double iterated = pinnedBlockSag(4, 1, 4.0, &inv4, &fits4);
+  const double substepped = pinnedBlockSag(1, 4, 4.0, &invSub, &fitsSub);
+  std::cout << "[pinned block, 4 mm clusters] 4 iterations: " << iterated << " mm (" << inv4
+            << " inverted of " << fits4 << "); 4 substeps: " << substepped << " mm (" << invSub
+            << " inverted of " << fitsSub << ")\n";
+  EXPECT_LT(substepped, 0.5 * iterated);
+  EXPECT_LE(invSub, inv4);
+}
+
+} // namespace
+} // namespace incise::engine

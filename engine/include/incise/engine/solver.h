@@ -8,8 +8,6 @@
 //                     goal g_ic = R Fp q_ic + x_c
 //     per particle:   x* += sum_c w_ic alpha_c (g_ic - x*)
 //   v = (x* - x) / h, x = x*                              (so v gained alpha (g - x)/h + h g)
-//   (the passes are Chebyshev-accelerated: x_k+1 = w_k+1 (x^_k+1 - x_k-1) + x_k-1, see
-//   SolverOptions::chebyshevRho)
 // once per step, after the last substep:
 //   damping: v += d (v_rigid - v), v_rigid the cluster's rigid (linear + angular) velocity
 //   plasticity per cluster (only when some tissue is plastic; Material::creep is the flow
@@ -105,12 +103,6 @@ struct SolverOptions {
   int reclusterFadeSteps = 30;                       ///< steps over which the old cluster fades out and the new one in (>= 1)
   double dampingReferenceDt = 1.0 / 60.0;            ///< s: Material::damping is the fraction of non-rigid velocity removed per this time
   double pinnedMassScale = 1e3;                      ///< weight of a pinned particle in cluster fits, times its mass (>= 1): pins act as heavy
-  /// Chebyshev acceleration of the iterations (Wang 2015): the estimated spectral radius rho
-  /// of one plain pass, in [0, 1); 0 turns it off. Plain passes move a smooth (body-sized)
-  /// deformation by only a small fraction per pass, so a pinned body sags far more than its
-  /// stiffness implies; the Chebyshev weights carry such modes several times further per pass
-  /// at no extra cost. 0.95 suits 2..8 iterations; values near 1 overshoot more.
-  double chebyshevRho = 0.95;
 };
 
 /// Clustered shape matching solver for one body. Construction validates the body and options
@@ -249,7 +241,7 @@ private:
   void renormaliseWeights(const std::vector<std::uint32_t>& particles);
   bool runSubsteps(int substeps, double h, std::string* outReason);
   void fitClusters();
-  void applyGoals(double omega);
+  void applyGoals();
   void damp(double h);
   void plasticity();
   void advanceReclustering();
@@ -277,7 +269,6 @@ private:
   std::vector<double> spareWeight_;
 
   std::vector<Eigen::Vector3d> x_, v_, xPrev_, lastGood_;
-  std::vector<Eigen::Vector3d> xIter_; // positions one pass back, for the Chebyshev step
   std::vector<Eigen::Vector3d> savedX_, savedV_; // state at the start of the step, for a re-run
   std::vector<double> fitMass_; // mass in the fits: pinned particles weigh more
   std::vector<std::uint8_t> pinnedFlag_;
