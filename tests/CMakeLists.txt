@@ -16,10 +16,14 @@ function(incise_add_test)
     INCISE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     INCISE_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
   incise_warnings(${T_NAME})
-  # The label list goes through gtest_discover_tests' own argument parsing: escape the ";".
-  set(labels unit ${T_LABELS})
-  string(REPLACE ";" "\\;" labels "${labels}")
-  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 120 PROPERTIES LABELS "${labels}")
+  # One label per test executable: gtest_discover_tests writes a label list unquoted into
+  # set_tests_properties, which keeps only its first entry. Tests without a label are "unit".
+  if(T_LABELS)
+    list(GET T_LABELS 0 label)
+  else()
+    set(label unit)
+  endif()
+  gtest_discover_tests(${T_NAME} DISCOVERY_TIMEOUT 120 PROPERTIES LABELS ${label})
 endfunction()
 
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/tmp)

@@ -256,6 +256,7 @@ std::string reportHtml(const json& r, const std::string& outDir) {
     o << row("Hausdorff", fmt(fid["hausdorff_mm"], 3, "mm")) << row("HD95", fmt(fid["hd95_mm"], 3, "mm"))
       << row("mean", fmt(fid["mean_mm"], 3, "mm")) << row("RMS", fmt(fid["rms_mm"], 3, "mm"))
       << row("cut mode", fmt(at(r, {"cut", "mode"}))) << row("cells split", fmt(at(r, {"cut", "split_cells"}), 6))
+      << row("faces dissociated", fmt(at(r, {"cut", "dissociated_faces"}), 6))
       << row("run time", fmt(at(r, {"timing", "wall_s"}), 3, "s"));
   else
     o << row("fidelity", "no cut was made");
