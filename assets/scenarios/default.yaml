@@ -29,7 +29,7 @@ tissues:
       density: 1.1e-3
       stiffness: 0.7
       damping: 0.1
-      prestrain: 0.05           # skin under tension, so the wound gapes
+      prestrain: 0.2            # skin under tension (in vivo 10-20 %), so the wound gapes visibly
 
 simulation:
   spacing_mm: 1
