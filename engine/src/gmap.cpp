@@ -584,16 +584,7 @@ BodyDef TissueMap::body() const {
     b.cellParticles.insert(b.cellParticles.end(), ids.begin(), ids.end());
     b.cellOffsets.push_back(std::uint32_t(b.cellParticles.size()));
   }
-  b.edges.resize(m.edgeAttr.size());
-  for (std::size_t e = 0; e < m.edgeAttr.size(); ++e) {
-    if (!m.edgeAlive[e]) {
-      b.edges[e] = {0, 0};
-      continue;
-    }
-    const auto d = m.edgeAttr[e]->dart();
-    std::uint32_t a = m.lcc.attribute<0>(d)->info(), c = m.lcc.attribute<0>(m.lcc.alpha<0>(d))->info();
-    b.edges[e] = {std::min(a, c), std::max(a, c)};
-  }
+  b.edges = m.edgeEnds();
   return b;
 }
 

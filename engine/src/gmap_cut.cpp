@@ -1002,16 +1002,7 @@ void Cutter::updateBody(BodyDef& b) const {
     b.cellParticles.insert(b.cellParticles.end(), vs.begin(), vs.end());
     b.cellOffsets.push_back(std::uint32_t(b.cellParticles.size()));
   }
-  b.edges.resize(m.edgeAttr.size());
-  for (std::size_t e = 0; e < m.edgeAttr.size(); ++e) {
-    if (!m.edgeAlive[e]) {
-      b.edges[e] = {0, 0};
-      continue;
-    }
-    const auto d = m.edgeAttr[e]->dart();
-    const std::uint32_t a = m.particleOf(d), c = m.particleOf(I.lcc.alpha<0>(d));
-    b.edges[e] = {std::min(a, c), std::max(a, c)};
-  }
+  b.edges = m.edgeEnds();
 }
 
 std::vector<int> Cutter::pieceOfCells() const {

@@ -1,6 +1,8 @@
 // Inside of TissueMap: the CGAL map plus the flat arrays its attributes index.
 #pragma once
 
+#include <algorithm>
+#include <array>
 #include <vector>
 
 #include "gmap_types.h"
@@ -48,6 +50,19 @@ struct TissueMap::Impl {
   std::uint32_t particleOf(gm::Dart d) const { return lcc.attribute<0>(d)->info(); }
   std::uint32_t cellOf(gm::Dart d) const { return lcc.attribute<3>(d)->info(); }
   std::uint32_t edgeOf(gm::Dart d) const { return lcc.attribute<1>(d)->info(); }
+
+  /// The particle pair (lower id first) of every edge; {0, 0} for removed edges.
+  std::vector<std::array<std::uint32_t, 2>> edgeEnds() const {
+    std::vector<std::array<std::uint32_t, 2>> ends(edgeAttr.size(), {0, 0});
+    for (std::size_t e = 0; e < edgeAttr.size(); ++e) {
+      if (!edgeAlive[e])
+        continue;
+      const gm::LCC::Dart_const_handle d = edgeAttr[e]->dart();
+      const std::uint32_t a = lcc.attribute<0>(d)->info(), c = lcc.attribute<0>(lcc.alpha<0>(d))->info();
+      ends[e] = {std::min(a, c), std::max(a, c)};
+    }
+    return ends;
+  }
 };
 
 } // namespace incise::engine
