@@ -13,6 +13,7 @@
 
 #include <Eigen/Dense>
 
+#include "incise/engine/triangle_geometry.h"
 #include "tissue_map_impl.h"
 
 namespace incise::engine {
@@ -23,34 +24,6 @@ using gm::Dart;
 /// Bucket key of a point in a uniform grid of step @p step.
 std::int64_t bucketKey(int x, int y, int z) {
   return (std::int64_t(x & 0x1fffff) << 42) | (std::int64_t(y & 0x1fffff) << 21) | std::int64_t(z & 0x1fffff);
-}
-
-/// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
-Eigen::Vector3d closestOnTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
-                                  const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
-  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0)
-    return a;
-  const Eigen::Vector3d bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3)
-    return b;
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0)
-    return a + ab * (d1 / (d1 - d3));
-  const Eigen::Vector3d cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6)
-    return c;
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0)
-    return a + ac * (d2 / (d2 - d6));
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
-    return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-  const double denom = 1.0 / (va + vb + vc);
-  return a + ab * (vb * denom) + ac * (vc * denom);
 }
 
 /// Segment p + t (q - p), t in [0, 1], against a triangle; returns t or a negative value.
@@ -310,7 +283,7 @@ struct Cutter::Impl {
     const Eigen::Vector3d r = Eigen::Vector3d::Constant(bucket);
     forSweptNear(p - r, p + r, [&](std::uint32_t id) {
       const SweptTriangle& t = swept[id];
-      const Eigen::Vector3d q = closestOnTriangle(p, t[0], t[1], t[2]);
+      const Eigen::Vector3d q = closestPointOnTriangle(p, t[0], t[1], t[2]);
       const double d = (p - q).norm();
       if (d < best) {
         best = d;

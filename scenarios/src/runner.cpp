@@ -49,16 +49,6 @@ struct StagePlan {
       s["reason"] = reason;
     list.push_back(s);
   }
-  void setRan(const std::string& name, bool ran, const std::string& reason) {
-    for (auto& s : list)
-      if (s["name"] == name) {
-        s["ran"] = ran;
-        if (reason.empty())
-          s.erase("reason");
-        else
-          s["reason"] = reason;
-      }
-  }
 };
 
 /// Trilinear lookup in a sampled field (world mm), outsideValue beyond it.
@@ -693,10 +683,6 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
     report["render"]["key_frames"] = keys;
   }
 
-  plan.setRan("physics", sc.hasPhysics(), sc.hasPhysics() ? "" : "no simulation.physics section: the tissue is rigid");
-  if (solver)
-    plan.setRan("plasticity", solver->counters().plasticStageRan || plastic,
-                plastic ? "" : "no tissue has creep > 0");
   report["stages"] = plan.list;
   nlohmann::json timing;
   timing["wall_s"] = std::chrono::duration<double>(Clock::now() - wall0).count();
