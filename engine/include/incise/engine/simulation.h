@@ -1,0 +1,99 @@
+// One simulated body: the tissue map, the cutter that edits it and the solver that moves it.
+//
+// A Simulation owns every datum of the body once. The map holds the topology and the
+// physical embedding (particles on vertex orbits, edges, cells: the BodyDef it exposes);
+// the cutter edits the map through the map's own operations; the solver reads the map's
+// BodyDef and keeps only the dynamic state (positions, velocities, clusters). A step runs, in
+// this order:
+//   1. cut:      the instruments' cutting edges, sampled from the step's start to its end,
+//                sweep quads; the cutter splits and dissociates what they complete;
+//   2. topology: the cutter's TopologyChange (remap tables: new particle <- source, new cell
+//                <- source, removed cells) goes to the solver, which rebuilds only the
+//                clusters and MLS rows that the change touched;
+//   3. physics:  one solver step of dt (skipped when the body is rigid).
+// Contact will sit between 2 and 3.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "incise/engine/cutter.h"
+#include "incise/engine/solver.h"
+#include "incise/engine/tissue_map.h"
+
+namespace incise::engine {
+
+/// The cutting edge of an instrument at one instant, world mm.
+struct EdgePose {
+  Eigen::Vector3d heel{0, 0, 0}; ///< mm
+  Eigen::Vector3d tip{0, 0, 0};  ///< mm
+};
+
+/// One instrument's cutting edge over one step: poses from the step's start to its end, in
+/// time order (at least two to sweep anything). Consecutive poses bound one bilinear quad.
+struct InstrumentMotion {
+  std::vector<EdgePose> poses;
+};
+
+/// A group of particles held on a prescribed path: target(p, t) = rest(p) + offset(t).
+struct PinGroup {
+  std::vector<std::uint32_t> particles;                 ///< particle ids
+  std::function<Eigen::Vector3d(double)> offset;        ///< mm at time t (s); empty: zero
+};
+
+/// How a simulation is set up.
+struct SimulationOptions {
+  CutSettings cut;                        ///< cutter settings
+  std::optional<SolverOptions> physics;   ///< none: the tissue is rigid and no solver exists
+};
+
+/// What one step did.
+struct StepResult {
+  CutChange cut;               ///< the cutter's change (counts, ids)
+  bool touchedTissue = false;  ///< the blade changed or entered a cell this step
+  double cutMs = 0;            ///< time in the cutter
+  double topologyMs = 0;       ///< time the solver spent taking the topology change
+  double physicsMs = 0;        ///< time in the solver step
+  std::string unstable;        ///< non-empty when the solver gave up (UnstableError text)
+};
+
+class Simulation {
+public:
+  /// Takes the map; builds the cutter and, when options.physics is set, the solver.
+  /// @throws InputError on invalid solver options or body
+  Simulation(TissueMap map, const SimulationOptions& options);
+  ~Simulation();
+  Simulation(const Simulation&) = delete;
+  Simulation& operator=(const Simulation&) = delete;
+
+  /// Holds particle groups on their paths (replaces earlier pins). Particles that a later cut
+  /// splits off a pinned one stay pinned, on the same group's path. No-op without physics.
+  /// @throws InputError when the groups hold every particle or name one out of range
+  void setPins(std::vector<PinGroup> groups);
+
+  /// Advances by one step of the solver's dt, ending at time @p endTime (s).
+  StepResult step(double endTime, const std::vector<InstrumentMotion>& instruments);
+
+  /// Removes cells (excision) and hands the change to the solver.
+  CutChange excise(const std::vector<std::uint32_t>& cells);
+
+  const TissueMap& map() const;
+  const Cutter& cutter() const;
+  /// Null when the tissue is rigid.
+  const Solver* solver() const;
+  /// Current particle positions: the solver's, or the rest positions when rigid. mm.
+  const std::vector<Eigen::Vector3d>& positions() const;
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+} // namespace incise::engine
