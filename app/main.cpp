@@ -72,16 +72,16 @@ int runRun(const std::string& path, const std::vector<std::string>& overrides,
   po.overrides = overrides;
   const auto sc = incise::scenarios::parseScenarioFile(scenarioPath(path), po);
   const auto result = incise::scenarios::runScenario(sc, options);
-  const auto& r = result.report;
+  const incise::scenarios::RunReport& r = result.report;
   std::cout << "scenario " << sc.name << ": ";
-  if (r["score"].is_number())
-    std::cout << "score " << r["score"].get<double>() << ", ";
-  std::cout << "wall " << r["timing"]["wall_s"].get<double>() << " s\n";
+  if (r.score)
+    std::cout << "score " << *r.score << ", ";
+  std::cout << "wall " << r.timing.wallS << " s\n";
   std::cout << "wrote " << options.outDir << "/report.json\n";
-  for (const auto& w : r["warnings"])
-    std::cerr << "warning: " << w.get<std::string>() << '\n';
-  if (result.exitCode == 3)
-    std::cerr << "unstable: " << r["stability"]["stopped"]["reason"].get<std::string>() << '\n';
+  for (const auto& w : r.warnings)
+    std::cerr << "warning: " << w << '\n';
+  if (r.stability && r.stability->stopped)
+    std::cerr << "unstable: " << r.stability->stopped->reason << '\n';
   return result.exitCode;
 }
 

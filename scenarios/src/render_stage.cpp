@@ -7,6 +7,12 @@
 #include <filesystem>
 #include <map>
 
+#include <cerrno>
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include "incise/base/error.h"
 
 #ifdef INCISE_WITH_RENDER
@@ -22,6 +28,44 @@ namespace incise::scenarios {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+/// The full path of @p program found on PATH, or "" when it is not there.
+std::string findOnPath(const std::string& program) {
+  const char* path = std::getenv("PATH");
+  if (!path)
+    return "";
+  std::string dirs = path;
+  for (std::size_t a = 0; a <= dirs.size();) {
+    const std::size_t b = std::min(dirs.find(':', a), dirs.size());
+    const std::filesystem::path candidate = std::filesystem::path(dirs.substr(a, b - a)) / program;
+    if (b > a && ::access(candidate.c_str(), X_OK) == 0)
+      return candidate.string();
+    a = b + 1;
+  }
+  return "";
+}
+
+/// Runs @p args (args[0] is the program's path) without a shell, standard input closed;
+/// returns its exit status, or -1 when it could not start or did not exit normally.
+int runProgram(const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  for (const std::string& a : args)
+    argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0)
+    return -1;
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR)
+      return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
 
 std::array<float, 3> f3(const Eigen::Vector3d& v) { return {float(v.x()), float(v.y()), float(v.z())}; }
 
@@ -186,31 +230,35 @@ public:
     ms_ += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   }
 
-  nlohmann::json finish() override {
+  RenderSection finish(TimingSection& ioTiming) override {
     const auto t0 = Clock::now();
     queue_.flush();
-    const double flushMs = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    nlohmann::json r = {{"frames", frames_},
-                        {"width", sc_.render->width},
-                        {"height", sc_.render->height},
-                        {"frame_ms_mean", frames_ ? ms_ / frames_ : 0.0},
-                        {"png_flush_ms", flushMs},
-                        {"topology_uploads", uploads_},
-                        {"gl", renderer_->glInfo()},
-                        {"color_mode", strain_ ? "strain" : "tissue"},
-                        {"warnings", warnings_}};
+    ioTiming.pngFlushMs = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    ioTiming.renderFrameMsMean = frames_ ? ms_ / frames_ : 0.0;
+    RenderSection r;
+    r.frames = frames_;
+    r.width = sc_.render->width;
+    r.height = sc_.render->height;
+    r.topologyUploads = uploads_;
+    r.gl = renderer_->glInfo();
+    r.colorMode = strain_ ? "strain" : "tissue";
+    r.warnings = warnings_;
     if (!bladeMissing_.empty())
-      r["warnings"].push_back("scalpel model not drawn: " + bladeMissing_);
-    // A video when ffmpeg is installed.
+      r.warnings.push_back("scalpel model not drawn: " + bladeMissing_);
+    // A video when ffmpeg is installed, started with an argument vector (no shell).
     const double fps = 1.0 / (sc_.simulation.dt * sc_.render->everySteps);
-    if (std::system("command -v ffmpeg >/dev/null 2>&1") == 0) {
-      const std::string cmd = "ffmpeg -loglevel error -y -framerate " + std::to_string(fps) + " -i '" + dir_ +
-                              "/frame_%05d.png' -pix_fmt yuv420p -vf 'scale=trunc(iw/2)*2:trunc(ih/2)*2' '" +
-                              dir_ + "/video.mp4' </dev/null";
-      r["video"] = std::system(cmd.c_str()) == 0 ? nlohmann::json("frames/video.mp4") : nlohmann::json();
+    const std::string ffmpeg = findOnPath("ffmpeg");
+    if (!ffmpeg.empty()) {
+      const std::vector<std::string> args = {
+          ffmpeg, "-loglevel", "error", "-nostdin", "-y", "-framerate", std::to_string(fps),
+          "-i", dir_ + "/frame_%05d.png", "-pix_fmt", "yuv420p", "-vf",
+          "scale=trunc(iw/2)*2:trunc(ih/2)*2", dir_ + "/video.mp4"};
+      if (runProgram(args) == 0)
+        r.video = "frames/video.mp4";
+      else
+        r.videoNote = "ffmpeg failed: no video, frames only";
     } else {
-      r["video"] = nullptr;
-      r["video_note"] = "ffmpeg is not installed (Debian package ffmpeg): no video, frames only";
+      r.videoNote = "ffmpeg is not installed (Debian package ffmpeg): no video, frames only";
     }
     return r;
   }

@@ -6,9 +6,8 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
 #include "incise/engine/tissue_map.h"
+#include "incise/scenarios/report.h"
 #include "incise/scenarios/scenario.h"
 
 namespace incise::scenarios {
@@ -25,9 +24,9 @@ public:
                      const std::vector<BladePose>& blades, const std::vector<float>& strain) = 0;
   /// True when the scenario asks for strain colours.
   virtual bool wantsStrain() const = 0;
-  /// Waits for the PNG writer; returns what the report says of rendering (frames, timing,
-  /// GL renderer, video).
-  virtual nlohmann::json finish() = 0;
+  /// Waits for the PNG writer and encodes the video; returns what the report says of
+  /// rendering (frames, GL renderer, video) and adds the render timings to @p ioTiming.
+  virtual RenderSection finish(TimingSection& ioTiming) = 0;
 };
 
 /// Creates the renderer of @p scenario's render section, writing frames under @p framesDir.

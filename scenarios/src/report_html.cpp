@@ -4,15 +4,14 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "incise/base/base64.h"
-#include "incise/scenarios/runner.h"
+#include "incise/scenarios/report.h"
 
 namespace incise::scenarios {
 namespace {
-
-using nlohmann::json;
 
 std::string esc(const std::string& s) {
   std::string o;
@@ -31,30 +30,20 @@ std::string esc(const std::string& s) {
   return o;
 }
 
-std::string fmt(const json& v, int digits = 3, const std::string& unit = "") {
-  if (v.is_null())
+/// A number with @p digits significant digits and a unit; a dash when not finite.
+std::string fmt(double v, int digits = 3, const std::string& unit = "") {
+  if (!std::isfinite(v))
     return "&ndash;";
-  if (v.is_boolean())
-    return v.get<bool>() ? "yes" : "no";
-  if (v.is_number()) {
-    char b[64];
-    std::snprintf(b, sizeof b, "%.*g", digits, v.get<double>());
-    return std::string(b) + (unit.empty() ? "" : " " + unit);
-  }
-  if (v.is_string())
-    return esc(v.get<std::string>());
-  return esc(v.dump());
+  char b[64];
+  std::snprintf(b, sizeof b, "%.*g", digits, v);
+  return std::string(b) + (unit.empty() ? "" : " " + unit);
 }
-
-const json& at(const json& j, std::initializer_list<const char*> path) {
-  static const json null;
-  const json* cur = &j;
-  for (const char* k : path) {
-    if (!cur->is_object() || !cur->contains(k))
-      return null;
-    cur = &(*cur)[k];
-  }
-  return *cur;
+std::string fmt(std::size_t v) { return std::to_string(v); }
+std::string fmt(bool v) { return v ? "yes" : "no"; }
+std::string fmt(const std::string& v) { return esc(v); }
+template <class T>
+std::string fmt(const std::optional<T>& v, int digits = 3, const std::string& unit = "") {
+  return v ? fmt(double(*v), digits, unit) : "&ndash;";
 }
 
 /// A line plot as inline SVG. Each series: name, colour, x and y arrays (nulls skipped).
@@ -132,14 +121,6 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
   return o.str();
 }
 
-std::vector<double> numbers(const json& a) {
-  std::vector<double> v;
-  if (a.is_array())
-    for (const auto& e : a)
-      v.push_back(e.is_number() ? e.get<double>() : NAN);
-  return v;
-}
-
 std::string dataUri(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in)
@@ -152,15 +133,163 @@ std::string row(const std::string& k, const std::string& v) {
   return "<tr><th>" + esc(k) + "</th><td>" + v + "</td></tr>";
 }
 
+
+std::string headlineCards(const RunReport& r) {
+  std::ostringstream o;
+  const std::optional<AccuracyResult>& acc = r.cut.accuracy;
+  const std::optional<SurfaceDistance>& fid = r.cut.fidelity;
+  o << "<div class='cards'>";
+  std::string cls = "mid";
+  if (r.score)
+    cls = *r.score >= 80 ? "good" : *r.score >= 50 ? "mid" : "bad";
+  o << "<div class='card score'><div class='k'>score (0&ndash;100)</div><div class='v " << cls << "'>"
+    << fmt(r.score) << "</div></div>";
+  auto card = [&](const std::string& k, std::optional<double> v, const std::string& unit) {
+    o << "<div class='card'><div class='k'>" << esc(k) << "</div><div class='v'>" << fmt(v, 3, unit) << "</div></div>";
+  };
+  card("completeness", acc ? std::optional<double>(acc->distance.completeness) : std::nullopt, "");
+  card("precision", acc ? std::optional<double>(acc->distance.precision) : std::nullopt, "");
+  card("mean deviation", acc ? std::optional<double>(acc->distance.meanMm) : std::nullopt, "mm");
+  card("depth error (mean)", acc ? std::optional<double>(acc->depthError.meanMm) : std::nullopt, "mm");
+  card("simulator error (HD95)", fid ? std::optional<double>(fid->hd95Mm) : std::nullopt, "mm");
+  card("run time", r.timing.wallS, "s");
+  o << "</div>";
+  if (acc && acc->noGo.touched)
+    o << "<p class='bad'><b>A no-go structure was cut</b> (" << fmt(acc->noGo.areaMm2, 3, "mm&sup2;")
+      << ", first at " << fmt(acc->noGo.firstTimeS, 3, "s") << "): the score is capped at 40.</p>";
+  return o.str();
+}
+
+std::string keyFrameSection(const RunReport& r, const std::string& outDir) {
+  if (!r.render || r.render->keyFrames.empty())
+    return "";
+  std::ostringstream o;
+  o << "<section><h2>Key frames</h2><div class='frames'>";
+  for (const KeyFrame& k : r.render->keyFrames) {
+    char name[32];
+    std::snprintf(name, sizeof name, "frame_%05d.png", k.frame);
+    const std::string uri = dataUri((std::filesystem::path(outDir) / "frames" / name).string());
+    if (uri.empty())
+      continue;
+    o << "<figure><img alt='" << esc(k.label) << "' src='" << uri << "'><figcaption>" << esc(k.label)
+      << " (frame " << k.frame << ")</figcaption></figure>";
+  }
+  o << "</div></section>";
+  return o.str();
+}
+
+std::string plotSection(const RunReport& r) {
+  std::ostringstream o;
+  o << "<section><h2>Along the incision and over the run</h2><div class='grid2'>";
+  std::vector<double> arc, lateral, planned, achieved;
+  if (r.cut.accuracy) {
+    const DepthProfile& p = r.cut.accuracy->profile;
+    arc = p.arcMm;
+    planned = p.plannedDepthMm;
+    for (std::size_t k = 0; k < p.arcMm.size(); ++k) {
+      lateral.push_back(p.hasSamples[k] ? p.lateralDeviationMm[k] : NAN);
+      achieved.push_back(p.hasCut[k] ? p.achievedDepthMm[k] : 0.0);
+    }
+  }
+  o << svgPlot("Deviation from the plan along the incision", "arc length along the planned path (mm)",
+               "sideways deviation (mm)", {{"deviation", "#c2410c", arc, lateral}});
+  o << svgPlot("Depth along the incision", "arc length along the planned path (mm)", "depth (mm)",
+               {{"planned", "#2563eb", arc, planned}, {"achieved", "#b3261e", arc, achieved}}, true);
+  const std::vector<double>& stepMs = r.timing.stepMs;
+  std::vector<double> stepIdx(stepMs.size());
+  for (std::size_t i = 0; i < stepIdx.size(); ++i)
+    stepIdx[i] = double(i + 1);
+  o << svgPlot("Milliseconds per step", "step", "ms", {{"step time", "#334155", stepIdx, stepMs}});
+  o << "</div></section>";
+  return o.str();
+}
+
+std::string metricTables(const RunReport& r) {
+  std::ostringstream o;
+  o << "<section class='grid2'><div><h2>Accuracy (against the plan)</h2><table>";
+  if (const auto& acc = r.cut.accuracy) {
+    const SurfaceDistance& d = acc->distance;
+    o << row("Hausdorff", fmt(d.hausdorffMm, 3, "mm")) << row("HD95", fmt(d.hd95Mm, 3, "mm"))
+      << row("mean deviation", fmt(d.meanMm, 3, "mm")) << row("RMS deviation", fmt(d.rmsMm, 3, "mm"))
+      << row("completeness", fmt(d.completeness)) << row("precision", fmt(d.precision))
+      << row("depth error mean / max", fmt(acc->depthError.meanMm, 3, "mm") + " / " + fmt(acc->depthError.maxMm, 3, "mm"))
+      << row("length planned / achieved", fmt(acc->plannedLengthMm, 3, "mm") + " / " + fmt(acc->achievedLengthMm, 3, "mm"))
+      << row("damage outside tolerance", fmt(acc->damageAreaMm2, 3, "mm&sup2;"))
+      << row("no-go touched", fmt(acc->noGo.touched));
+  } else {
+    o << row("accuracy", "no target in the scenario");
+  }
+  o << "</table><p class='muted'>Score formula: " << (r.score ? esc(kScoreFormula) : "&ndash;") << "</p></div>";
+  o << "<div><h2>Fidelity (simulated cut against the blade's sweep)</h2><table>";
+  if (const auto& fid = r.cut.fidelity)
+    o << row("Hausdorff", fmt(fid->hausdorffMm, 3, "mm")) << row("HD95", fmt(fid->hd95Mm, 3, "mm"))
+      << row("mean", fmt(fid->meanMm, 3, "mm")) << row("RMS", fmt(fid->rmsMm, 3, "mm"))
+      << row("cut mode", fmt(r.cut.mode)) << row("cells split", fmt(r.cut.splitCells))
+      << row("faces dissociated", fmt(r.cut.dissociatedFaces))
+      << row("run time", fmt(r.timing.wallS, 3, "s"));
+  else
+    o << row("fidelity", "no cut was made");
+  o << "</table></div></section>";
+  return o.str();
+}
+
+std::string stateTables(const RunReport& r) {
+  std::ostringstream o;
+  o << "<section class='grid2'><div><h2>Stability</h2><table>";
+  if (const auto& st = r.stability) {
+    const engine::StabilityCounters& c = st->counters;
+    o << row("NaN particles reset", fmt(c.nanCount)) << row("inverted cluster fits", fmt(c.invertedClusters))
+      << row("degenerate clusters", fmt(c.degenerateClusters))
+      << row("pseudo-inverse clamps", fmt(c.pseudoInverseClamps))
+      << row("speed-limit hits", fmt(c.speedLimitHits)) << row("max speed", fmt(c.maxSpeed, 4, "mm/s"))
+      << row("kinetic energy", fmt(c.kineticEnergy, 4, "g mm&sup2;/s&sup2;"))
+      << row("energy drift", fmt(c.energyDrift, 4, "g mm&sup2;/s&sup2;"))
+      << row("steps re-run", fmt(c.stepsRerun)) << row("reclusterings", fmt(c.reclusterings))
+      << row("clusters", fmt(st->clusters)) << row("memberships", fmt(st->memberships))
+      << row("plastic stage ran", fmt(c.plasticStageRan));
+    if (st->stopped)
+      o << row("stopped at step", fmt(st->stopped->step) + ": " + esc(st->stopped->reason));
+  } else {
+    o << row("physics", "did not run");
+  }
+  o << "</table></div><div><h2>Topology and timing</h2><table>";
+  const TopologySection& t = r.topology;
+  o << row("cells", fmt(t.cells)) << row("darts", fmt(t.darts)) << row("particles", fmt(t.particles))
+    << row("edges", fmt(t.edges)) << row("boundary faces", fmt(t.boundaryFaces)) << row("pieces", fmt(t.pieces))
+    << row("valid", fmt(t.valid)) << row("mass", fmt(t.massG, 6, "g"))
+    << row("mass change (relative)", fmt(t.massRelativeChange(), 3));
+  const StepTimeStats s = stepTimeStats(r.timing);
+  o << row("step ms p50 / p99", fmt(s.p50) + " / " + fmt(s.p99))
+    << row("step ms p99, cut / plain steps", fmt(s.p99Cut) + " / " + fmt(s.p99Plain));
+  o << "</table></div></section>";
+  return o.str();
+}
+
+std::string stageTable(const RunReport& r) {
+  std::ostringstream o;
+  o << "<section><h2>Stages</h2><table><tr><th>stage</th><th>ran</th><th>ms</th><th>note</th></tr>";
+  for (const StageRecord& s : r.stages) {
+    const auto ms = r.timing.stageMs.find(s.name);
+    o << "<tr><td>" << esc(s.name) << "</td><td class='" << (s.ran ? "ran'>ran" : "skip'>skipped") << "</td><td>"
+      << (ms != r.timing.stageMs.end() ? fmt(ms->second, 4) : "&ndash;") << "</td><td>" << esc(s.reason) << "</td></tr>";
+  }
+  o << "</table></section>";
+  if (!r.warnings.empty()) {
+    o << "<section><h2>Warnings</h2><ul class='warn'>";
+    for (const std::string& w : r.warnings)
+      o << "<li>" << esc(w) << "</li>";
+    o << "</ul></section>";
+  }
+  return o.str();
+}
+
 } // namespace
 
-std::string reportHtml(const json& r, const std::string& outDir) {
+std::string reportHtml(const RunReport& r, const std::string& outDir) {
   std::ostringstream o;
-  const json& acc = at(r, {"cut", "accuracy"});
-  const json& fid = at(r, {"cut", "fidelity"});
+  const std::string title = r.scenario.name.empty() ? "run" : r.scenario.name;
   o << "<!doctype html><html lang='en'><head><meta charset='utf-8'><title>incise report: "
-    << esc(at(r, {"scenario", "name"}).is_string() ? at(r, {"scenario", "name"}).get<std::string>() : "run")
-    << "</title><style>"
+    << esc(title) << "</title><style>"
        "body{font:15px/1.45 system-ui,sans-serif;margin:0;background:#f5f6f8;color:#1d2330}"
        "header{background:#1d2330;color:#fff;padding:18px 32px}header h1{margin:0;font-size:22px}"
        "header p{margin:4px 0 0;color:#b8c0d0}main{padding:20px 32px;max-width:1240px}"
@@ -179,120 +308,10 @@ std::string reportHtml(const json& r, const std::string& outDir) {
        "figure img{display:block;max-width:380px;border-radius:4px}figcaption{font-size:13px;color:#5b6475;padding-top:4px}"
        ".ran{color:#1b7f3b}.skip{color:#8a909c}ul.warn li{color:#8a4b00}"
        "</style></head><body>";
-  o << "<header><h1>" << fmt(at(r, {"scenario", "name"})) << "</h1><p>" << fmt(at(r, {"scenario", "description"}))
-    << "</p></header><main>";
-
-  // Headline cards.
-  o << "<div class='cards'>";
-  const json& score = r.contains("score") ? r["score"] : json();
-  std::string cls = "mid";
-  if (score.is_number())
-    cls = score.get<double>() >= 80 ? "good" : score.get<double>() >= 50 ? "mid" : "bad";
-  o << "<div class='card score'><div class='k'>score (0&ndash;100)</div><div class='v " << cls << "'>"
-    << (score.is_number() ? fmt(score, 3) : "&ndash;") << "</div></div>";
-  auto card = [&](const std::string& k, const json& v, const std::string& unit, int digits = 3) {
-    o << "<div class='card'><div class='k'>" << esc(k) << "</div><div class='v'>" << fmt(v, digits, unit) << "</div></div>";
-  };
-  card("completeness", acc.is_object() ? acc["completeness"] : json(), "");
-  card("precision", acc.is_object() ? acc["precision"] : json(), "");
-  card("mean deviation", acc.is_object() ? acc["mean_mm"] : json(), "mm");
-  card("depth error (mean)", at(acc, {"depth_error_mm", "mean"}), "mm");
-  card("simulator error (HD95)", fid.is_object() ? fid["hd95_mm"] : json(), "mm");
-  card("run time", at(r, {"timing", "wall_s"}), "s");
-  o << "</div>";
-  if (at(acc, {"no_go", "touched"}).is_boolean() && at(acc, {"no_go", "touched"}).get<bool>())
-    o << "<p class='bad'><b>A no-go structure was cut</b> (" << fmt(at(acc, {"no_go", "area_mm2"}), 3, "mm&sup2;")
-      << ", first at " << fmt(at(acc, {"no_go", "first_time_s"}), 3, "s") << "): the score is capped at 40.</p>";
-
-  // Key frames.
-  const json& keys = at(r, {"render", "key_frames"});
-  if (keys.is_array() && !keys.empty()) {
-    o << "<section><h2>Key frames</h2><div class='frames'>";
-    for (const auto& k : keys) {
-      char name[32];
-      std::snprintf(name, sizeof name, "frame_%05d.png", k["frame"].get<int>());
-      const std::string uri = dataUri((std::filesystem::path(outDir) / "frames" / name).string());
-      if (uri.empty())
-        continue;
-      o << "<figure><img alt='" << esc(k["label"].get<std::string>()) << "' src='" << uri << "'><figcaption>"
-        << esc(k["label"].get<std::string>()) << " (frame " << k["frame"].get<int>() << ")</figcaption></figure>";
-    }
-    o << "</div></section>";
-  }
-
-  // Plots.
-  o << "<section><h2>Along the incision and over the run</h2><div class='grid2'>";
-  const json& prof = at(acc, {"profile"});
-  const std::vector<double> arc = numbers(at(prof, {"arc_mm"}));
-  o << svgPlot("Deviation from the plan along the incision", "arc length along the planned path (mm)",
-               "sideways deviation (mm)", {{"deviation", "#c2410c", arc, numbers(at(prof, {"lateral_deviation_mm"}))}});
-  o << svgPlot("Depth along the incision", "arc length along the planned path (mm)", "depth (mm)",
-               {{"planned", "#2563eb", arc, numbers(at(prof, {"planned_depth_mm"}))},
-                {"achieved", "#b3261e", arc, numbers(at(prof, {"achieved_depth_mm"}))}},
-               true);
-  const std::vector<double> stepMs = numbers(at(r, {"timing", "step_ms"}));
-  std::vector<double> stepIdx(stepMs.size());
-  for (std::size_t i = 0; i < stepIdx.size(); ++i)
-    stepIdx[i] = double(i + 1);
-  o << svgPlot("Milliseconds per step", "step", "ms", {{"step time", "#334155", stepIdx, stepMs}});
-  o << "</div></section>";
-
-  // Metrics tables.
-  o << "<section class='grid2'><div><h2>Accuracy (against the plan)</h2><table>";
-  if (acc.is_object()) {
-    o << row("Hausdorff", fmt(acc["hausdorff_mm"], 3, "mm")) << row("HD95", fmt(acc["hd95_mm"], 3, "mm"))
-      << row("mean deviation", fmt(acc["mean_mm"], 3, "mm")) << row("RMS deviation", fmt(acc["rms_mm"], 3, "mm"))
-      << row("completeness", fmt(acc["completeness"])) << row("precision", fmt(acc["precision"]))
-      << row("depth error mean / max", fmt(at(acc, {"depth_error_mm", "mean"}), 3, "mm") + " / " + fmt(at(acc, {"depth_error_mm", "max"}), 3, "mm"))
-      << row("length planned / achieved", fmt(at(acc, {"length_mm", "planned"}), 3, "mm") + " / " + fmt(at(acc, {"length_mm", "achieved"}), 3, "mm"))
-      << row("damage outside tolerance", fmt(acc["damage_area_mm2"], 3, "mm&sup2;"))
-      << row("no-go touched", fmt(at(acc, {"no_go", "touched"})));
-  } else {
-    o << row("accuracy", "no target in the scenario");
-  }
-  o << "</table><p class='muted'>Score formula: " << fmt(r.contains("score_formula") ? r["score_formula"] : json()) << "</p></div>";
-  o << "<div><h2>Fidelity (simulated cut against the blade's sweep)</h2><table>";
-  if (fid.is_object())
-    o << row("Hausdorff", fmt(fid["hausdorff_mm"], 3, "mm")) << row("HD95", fmt(fid["hd95_mm"], 3, "mm"))
-      << row("mean", fmt(fid["mean_mm"], 3, "mm")) << row("RMS", fmt(fid["rms_mm"], 3, "mm"))
-      << row("cut mode", fmt(at(r, {"cut", "mode"}))) << row("cells split", fmt(at(r, {"cut", "split_cells"}), 6))
-      << row("faces dissociated", fmt(at(r, {"cut", "dissociated_faces"}), 6))
-      << row("run time", fmt(at(r, {"timing", "wall_s"}), 3, "s"));
-  else
-    o << row("fidelity", "no cut was made");
-  o << "</table></div></section>";
-
-  o << "<section class='grid2'><div><h2>Stability</h2><table>";
-  const json& st = at(r, {"stability"});
-  if (st.is_object())
-    for (auto it = st.begin(); it != st.end(); ++it)
-      o << row(it.key(), fmt(it.value(), 4));
-  else
-    o << row("physics", "did not run");
-  o << "</table></div><div><h2>Topology and timing</h2><table>";
-  const json& topo = at(r, {"topology"});
-  if (topo.is_object())
-    for (auto it = topo.begin(); it != topo.end(); ++it)
-      o << row(it.key(), fmt(it.value(), 6));
-  o << row("step ms p50 / p99", fmt(at(r, {"timing", "step_ms_p50"})) + " / " + fmt(at(r, {"timing", "step_ms_p99"})));
-  o << "</table></div></section>";
-
-  o << "<section><h2>Stages</h2><table><tr><th>stage</th><th>ran</th><th>ms</th><th>note</th></tr>";
-  if (r.contains("stages"))
-    for (const auto& s : r["stages"]) {
-      const bool ran = s["ran"].get<bool>();
-      o << "<tr><td>" << fmt(s["name"]) << "</td><td class='" << (ran ? "ran'>ran" : "skip'>skipped") << "</td><td>"
-        << fmt(at(r, {"timing", "stage_ms"}).contains(s["name"].get<std::string>()) ? at(r, {"timing", "stage_ms"})[s["name"].get<std::string>()] : json(), 4)
-        << "</td><td>" << (s.contains("reason") ? fmt(s["reason"]) : "") << "</td></tr>";
-    }
-  o << "</table></section>";
-  if (r.contains("warnings") && !r["warnings"].empty()) {
-    o << "<section><h2>Warnings</h2><ul class='warn'>";
-    for (const auto& w : r["warnings"])
-      o << "<li>" << fmt(w) << "</li>";
-    o << "</ul></section>";
-  }
-  o << "<p class='muted'>report.json schema " << fmt(r["schema_version"]) << "</p></main></body></html>\n";
+  o << "<header><h1>" << esc(r.scenario.name) << "</h1><p>" << esc(r.scenario.description) << "</p></header><main>";
+  o << headlineCards(r) << keyFrameSection(r, outDir) << plotSection(r) << metricTables(r) << stateTables(r)
+    << stageTable(r);
+  o << "<p class='muted'>report.json schema " << kReportSchemaVersion << "</p></main></body></html>\n";
   return o.str();
 }
 

@@ -1,3 +1,6 @@
+// The run: plan -> scene (read, crop, classify, mesh) -> simulate (cut, topology, physics,
+// frames) -> excise -> score -> write. Each part is a function of its own; the report is one
+// typed struct that they fill in turn.
 #include "incise/scenarios/runner.h"
 
 #include <unistd.h>
@@ -7,8 +10,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
-#include <iostream>
 #include <map>
 #include <set>
 
@@ -17,13 +18,13 @@
 
 #include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
-#include "incise/engine/cutter.h"
 #include "incise/engine/mesh_io.h"
-#include "incise/engine/solver.h"
-#include "incise/engine/tissue_map.h"
-#include "incise/scenarios/scoring.h"
+#include "incise/engine/simulation.h"
+#include "incise/scenarios/field_view.h"
+#include "incise/scenarios/plan.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/volume.h"
+#include "output_dir.h"
 #include "render_stage.h"
 
 namespace fs = std::filesystem;
@@ -35,21 +36,6 @@ using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
-
-/// A number for JSON: null when not finite.
-nlohmann::json num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
-
-/// Records whether each stage ran and why not.
-struct StagePlan {
-  nlohmann::json list = nlohmann::json::array();
-  std::map<std::string, double> ms;
-  void add(const std::string& name, bool ran, const std::string& reason = "") {
-    nlohmann::json s = {{"name", name}, {"ran", ran}};
-    if (!reason.empty())
-      s["reason"] = reason;
-    list.push_back(s);
-  }
-};
 
 /// Trilinear lookup in a sampled field (world mm), outsideValue beyond it.
 struct FieldSampler {
@@ -79,6 +65,362 @@ struct FieldSampler {
     return float((c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz);
   }
 };
+
+/// The stages that actually executed, so the report's stages are the plan as executed.
+struct Executed {
+  std::set<Stage> stages;
+  void mark(Stage s) { stages.insert(s); }
+};
+
+// ---- scene: read, crop, classify, mesh ------------------------------------------------------
+
+struct Scene {
+  volumes::SampledField field;
+  double cellSize = 1.0; ///< mm
+};
+
+Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report, Executed& done) {
+  auto t0 = Clock::now();
+  volumes::ReadOptions ro;
+  ro.maxVoxels = sc.volume.maxVoxels;
+  const volumes::Volume volume = volumes::readVolume(sc.volume.source, ro);
+  for (const auto& w : volume.info.warnings)
+    report.warnings.push_back(sc.volume.sourceAsWritten + ": " + w);
+  report.timing.stageMs["read"] = msSince(t0);
+  done.mark(Stage::Read);
+  checkTargetInside(sc, volumes::worldBounds(volume));
+
+  t0 = Clock::now();
+  volumes::FieldOptions fo;
+  fo.spacingMm = sc.simulation.spacingMm;
+  const std::optional<Aabb> crop = plan.runs(Stage::Crop) ? cropRegion(sc) : std::nullopt;
+  if (crop) {
+    volumes::WorldBox box;
+    for (int a = 0; a < 3; ++a) {
+      box.min[a] = crop->min[a];
+      box.max[a] = crop->max[a];
+    }
+    fo.roi = box;
+    done.mark(Stage::Crop);
+  }
+  fo.tissues = tissueRanges(sc);
+  Scene scene;
+  scene.field = volumes::sampleField(volume, fo);
+  scene.cellSize = scene.field.cellSize();
+  report.timing.stageMs["classify"] = msSince(t0);
+  done.mark(Stage::Classify);
+
+  VolumeSection& v = report.volume;
+  v.dims = volume.info.dims;
+  v.spacingMm = volume.info.spacing;
+  v.units = volume.info.units;
+  v.lattice = scene.field.dims;
+  v.cellSizeMm = scene.cellSize;
+  if (crop)
+    v.cropMm = std::array<double, 6>{crop->min.x(), crop->min.y(), crop->min.z(),
+                                     crop->max.x(), crop->max.y(), crop->max.z()};
+  return scene;
+}
+
+engine::TissueMap meshScene(const Scenario& sc, const Scene& scene, RunReport& report, Executed& done) {
+  const auto t0 = Clock::now();
+  engine::MeshOptions mo;
+  mo.iso = sc.surfaceIso();
+  mo.materials = sc.materials();
+  engine::TissueMap map = engine::TissueMap::fromLattice(latticeView(scene.field), mo);
+  report.timing.stageMs["mesh"] = msSince(t0);
+  report.topology.massInitialG = map.totalMass();
+  done.mark(Stage::Mesh);
+  return map;
+}
+
+// ---- simulation set-up -----------------------------------------------------------------------
+
+/// Particles of a pin region, in rest space.
+std::vector<std::uint32_t> pinnedParticles(const PinRegion& pin, const engine::BodyDef& body) {
+  std::vector<std::uint32_t> out;
+  if (pin.kind == PinRegion::Kind::Tissue) {
+    std::set<std::uint32_t> s;
+    for (std::size_t c = 0; c < body.cellCount(); ++c)
+      if (body.cellTissue[c] == pin.tissueIndex)
+        for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
+          s.insert(body.cellParticles[k]);
+    return {s.begin(), s.end()};
+  }
+  for (std::uint32_t p = 0; p < body.particleCount(); ++p) {
+    const Eigen::Vector3d& r = body.restPositions[p];
+    bool in = false;
+    if (pin.kind == PinRegion::Kind::Box)
+      in = pin.box.contains(r);
+    else {
+      const double d = (r - pin.point).dot(pin.normal);
+      in = pin.positiveSide ? d >= 0 : d <= 0;
+    }
+    if (in)
+      out.push_back(p);
+  }
+  return out;
+}
+
+/// The pin groups of the scenario; the first region that holds a particle owns it.
+std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDef& body,
+                                        std::vector<std::string>& warnings) {
+  const auto& pins = sc.simulation.physics->pins;
+  std::vector<engine::PinGroup> groups(pins.size());
+  std::vector<std::uint8_t> taken(body.particleCount(), 0);
+  for (std::size_t r = 0; r < pins.size(); ++r) {
+    for (std::uint32_t p : pinnedParticles(pins[r], body))
+      if (!taken[p]) {
+        taken[p] = 1;
+        groups[r].particles.push_back(p);
+      }
+    if (groups[r].particles.empty())
+      warnings.push_back(sc.sourceName + ": simulation.physics.pins[" + std::to_string(r) +
+                         "] holds no particle of the cropped body");
+    const PinRegion* region = &pins[r];
+    groups[r].offset = [region](double t) { return region->offsetAt(t); };
+  }
+  if (std::all_of(taken.begin(), taken.end(), [](std::uint8_t t) { return t != 0; }))
+    throw InputError(sc.sourceName + ": simulation.physics.pins hold every particle; nothing "
+                     "could move. Pin only the borders");
+  return groups;
+}
+
+engine::SimulationOptions simulationOptions(const Scenario& sc, const StagePlan& plan) {
+  engine::SimulationOptions o;
+  o.cut.mode = sc.cut.mode == CutDef::Mode::Snap ? engine::CutMode::Snap : engine::CutMode::Split;
+  if (plan.runs(Stage::Physics)) {
+    engine::SolverOptions so;
+    so.dt = sc.simulation.dt;
+    so.substeps = sc.simulation.substeps;
+    so.iterations = sc.simulation.iterations;
+    so.gravity = sc.simulation.gravity;
+    so.clusters.count = std::size_t(std::max(0, sc.simulation.physics->clusters));
+    so.clusters.radius = sc.simulation.physics->clusterRadiusMm;
+    o.physics = so;
+  }
+  return o;
+}
+
+std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const StagePlan& plan,
+                                                   engine::TissueMap map, RunReport& report) {
+  const auto t0 = Clock::now();
+  auto sim = std::make_unique<engine::Simulation>(std::move(map), simulationOptions(sc, plan));
+  if (const engine::Solver* solver = sim->solver()) {
+    sim->setPins(pinGroups(sc, sim->map().body(), report.warnings));
+    for (const auto& w : solver->warnings())
+      report.warnings.push_back("physics: " + w);
+    report.timing.stageMs["physics_setup"] = msSince(t0);
+  }
+  return sim;
+}
+
+// ---- the step loop ---------------------------------------------------------------------------
+
+/// What the loop learnt that later parts need.
+struct LoopOutcome {
+  std::string unstable;                     ///< why the solver gave up, if it did
+  double firstContact = -1;                 ///< s, first step the blade changed or entered a cell
+  std::map<int, double> noGoFirst;          ///< tissue -> first time a cut touched it, s
+  std::vector<std::pair<int, double>> frameTimes; ///< frame index, time
+  bool surfaceStale = false;                ///< the boundary changed since the last frame
+};
+
+/// Draws frames of the current state on demand.
+class FrameDrawer {
+public:
+  FrameDrawer(const Scenario& sc, RenderStage& renderer, const engine::Simulation& sim)
+      : sc_(sc), renderer_(renderer), sim_(sim) {
+    surface_ = sim.map().boundary();
+    renderer_.setTopology(surface_);
+  }
+  void topologyChanged() { stale_ = true; }
+  double ms() const { return ms_; }
+
+  void draw(double t, LoopOutcome& outcome) {
+    const auto r0 = Clock::now();
+    if (stale_) {
+      surface_ = sim_.map().boundary();
+      stale_ = false;
+      renderer_.setTopology(surface_);
+    }
+    std::vector<BladePose> blades;
+    for (const auto& ins : sc_.instruments)
+      blades.push_back(ins.trajectory.poseAt(t));
+    const std::vector<Eigen::Vector3d>& x = sim_.positions();
+    std::vector<float> pos(surface_.positions.size() * 3);
+    for (std::size_t i = 0; i < surface_.positions.size(); ++i)
+      for (int a = 0; a < 3; ++a)
+        pos[3 * i + a] = float(x[surface_.vertexParticle[i]][a]);
+    std::vector<float> strain;
+    if (sim_.solver() && renderer_.wantsStrain()) {
+      const std::vector<double> perParticle = sim_.solver()->strain();
+      strain.reserve(surface_.vertexParticle.size());
+      for (std::uint32_t p : surface_.vertexParticle)
+        strain.push_back(p < perParticle.size() ? float(perParticle[p]) : 0.0f);
+    }
+    renderer_.frame(index_, t, pos, blades, strain);
+    outcome.frameTimes.push_back({index_, t});
+    ++index_;
+    ms_ += msSince(r0);
+  }
+
+private:
+  const Scenario& sc_;
+  RenderStage& renderer_;
+  const engine::Simulation& sim_;
+  engine::SurfaceMesh surface_;
+  bool stale_ = false;
+  int index_ = 0;
+  double ms_ = 0;
+};
+
+/// The instruments' cutting edges over [ta, tb], sampled so no edge end moves more than
+/// @p maxStep mm between poses.
+std::vector<engine::InstrumentMotion> instrumentMotion(const Scenario& sc, double ta, double tb,
+                                                       double maxStep) {
+  std::vector<engine::InstrumentMotion> out;
+  for (const auto& ins : sc.instruments) {
+    engine::InstrumentMotion m;
+    for (const EdgeQuad& q : ins.trajectory.sweep(ta, tb, maxStep)) {
+      if (m.poses.empty())
+        m.poses.push_back({q.corners[0], q.corners[1]});
+      m.poses.push_back({q.corners[3], q.corners[2]});
+    }
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+bool showProgress(const RunOptions& o) { return o.progress && ::isatty(2) && !std::getenv("CI"); }
+
+LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulation& sim,
+                     RenderStage* renderer, const RunOptions& options, RunReport& report,
+                     Executed& done) {
+  LoopOutcome out;
+  std::optional<FrameDrawer> frames;
+  if (renderer) {
+    frames.emplace(sc, *renderer, sim);
+    frames->draw(0.0, out);
+    done.mark(Stage::Render);
+  }
+  const bool cutting = plan.runs(Stage::Cut), progress = showProgress(options);
+  const double dt = sc.simulation.dt, h = report.volume.cellSizeMm;
+  const int steps = sc.simulation.steps;
+  TimingSection& timing = report.timing;
+  double cutMs = 0, physicsMs = 0;
+  for (int s = 0; s < steps && out.unstable.empty(); ++s) {
+    const auto s0 = Clock::now();
+    const double ta = s * dt, tb = (s + 1) * dt;
+    const engine::StepResult r =
+        sim.step(tb, cutting ? instrumentMotion(sc, ta, tb, 0.5 * h) : std::vector<engine::InstrumentMotion>{});
+    cutMs += r.cutMs;
+    physicsMs += r.topologyMs + r.physicsMs;
+    report.cut.splitCells += r.cut.splitCells;
+    report.cut.dissociatedFaces += r.cut.dissociatedFaces;
+    report.cut.unsupportedCells += r.cut.skippedCells;
+    if (r.touchedTissue && out.firstContact < 0)
+      out.firstContact = tb;
+    if (r.cut.topologyChanged()) {
+      out.surfaceStale = true;
+      if (frames)
+        frames->topologyChanged();
+      const std::vector<std::uint8_t>& tissueOf = sim.map().cellTissues();
+      for (const auto* list : {&r.cut.changedCells, &r.cut.newCells})
+        for (std::uint32_t c : *list)
+          if (sc.tissues[tissueOf[c]].noGo && !out.noGoFirst.count(tissueOf[c]))
+            out.noGoFirst[tissueOf[c]] = tb;
+    }
+    out.unstable = r.unstable;
+    timing.stepMs.push_back(msSince(s0));
+    timing.stepCut.push_back(r.cut.topologyChanged() ? 1 : 0);
+    if (frames && out.unstable.empty() && ((s + 1) % sc.render->everySteps == 0 || s + 1 == steps))
+      frames->draw(tb, out);
+    if (progress && (s % 10 == 0 || s + 1 == steps)) {
+      std::fprintf(stderr, "\r  step %d/%d  t = %.2f s  split cells %zu", s + 1, steps, tb,
+                   report.cut.splitCells);
+      std::fflush(stderr);
+    }
+  }
+  if (progress)
+    std::fprintf(stderr, "\n");
+  if (cutting) {
+    timing.stageMs["cut"] = cutMs;
+    done.mark(Stage::Cut);
+  }
+  if (sim.solver()) {
+    timing.stageMs["physics"] = physicsMs;
+    done.mark(Stage::Physics);
+    if (sim.solver()->counters().plasticStageRan)
+      done.mark(Stage::Plasticity);
+  }
+  if (frames)
+    timing.stageMs["render"] = frames->ms();
+  if (cutting && out.firstContact < 0)
+    report.warnings.push_back("the blade never touched the tissue: check the trajectory against "
+                              "the volume (its world bounds are in report.volume)");
+  return out;
+}
+
+// ---- excision --------------------------------------------------------------------------------
+
+/// True when @p c (rest mm) lies in the excision region.
+bool insideExcision(const ExciseDef& ex, const Eigen::Vector3d& down, const Eigen::Vector3d& c) {
+  if (ex.kind == ExciseDef::Kind::Box)
+    return ex.box.contains(c);
+  // Prism under a closed loop: depth along `down`, inside the loop in the plane across it.
+  const double depth = ex.loop.front().dot(-down) - c.dot(-down);
+  if (depth < 0 || depth > ex.depthMm)
+    return false;
+  const Eigen::Vector3d u = down.unitOrthogonal(), v = down.cross(u);
+  bool in = false;
+  const double px = c.dot(u), py = c.dot(v);
+  for (std::size_t i = 0, j = ex.loop.size() - 1; i < ex.loop.size(); j = i++) {
+    const double xi = ex.loop[i].dot(u), yi = ex.loop[i].dot(v), xj = ex.loop[j].dot(u), yj = ex.loop[j].dot(v);
+    if ((yi > py) != (yj > py) && px < (xj - xi) * (py - yi) / (yj - yi) + xi)
+      in = !in;
+  }
+  return in;
+}
+
+/// Removes the pieces the cuts freed that lie (by volume) in the region, never the largest.
+void exciseRegion(const Scenario& sc, engine::Simulation& sim, RunReport& report, LoopOutcome& loop) {
+  const auto e0 = Clock::now();
+  const ExciseDef& ex = *sc.cut.excise;
+  const Eigen::Vector3d down = sc.target ? sc.target->depthDirection : Eigen::Vector3d(0, 0, -1);
+  const engine::Cutter& cutter = sim.cutter();
+  const std::vector<int> piece = cutter.pieceOfCells();
+  std::map<int, std::pair<double, double>> volumeInOut; // piece -> (inside, total) mm^3
+  const std::vector<double>& cellVolume = sim.map().cellVolumes();
+  for (std::uint32_t c = 0; c < piece.size(); ++c) {
+    if (piece[c] < 0)
+      continue;
+    auto& [in, all] = volumeInOut[piece[c]];
+    all += cellVolume[c];
+    if (insideExcision(ex, down, cutter.cellCentroid(c)))
+      in += cellVolume[c];
+  }
+  int largest = -1;
+  for (const auto& [p, v] : volumeInOut)
+    if (largest < 0 || v.second > volumeInOut[largest].second)
+      largest = p;
+  std::vector<std::uint32_t> doomed;
+  ExcisionSection section;
+  for (std::uint32_t c = 0; c < piece.size(); ++c)
+    if (piece[c] >= 0 && piece[c] != largest &&
+        volumeInOut[piece[c]].first > 0.5 * volumeInOut[piece[c]].second) {
+      doomed.push_back(c);
+      section.removedVolumeMm3 += cellVolume[c];
+    }
+  section.removedCells = sim.excise(doomed).removedCells.size();
+  report.excision = section;
+  if (doomed.empty())
+    report.warnings.push_back("cut.excise: no piece inside the region was cut free, so nothing was removed");
+  loop.surfaceStale = true;
+  report.timing.stageMs["excise"] = msSince(e0);
+}
+
+// ---- scoring ---------------------------------------------------------------------------------
 
 /// The part of the swept surface inside the tissue: each triangle subdivided to edges of at
 /// most @p maxEdge and the pieces whose centroid lies inside kept.
@@ -130,6 +472,65 @@ TriangleSoup cutWalls(const engine::SurfaceMesh& s, int tissue = -1) {
   return out;
 }
 
+TriangleSoup sweptSoup(const std::vector<engine::SweptTriangle>& swept) {
+  TriangleSoup all;
+  for (const auto& t : swept) {
+    const std::uint32_t b = std::uint32_t(all.vertices.size());
+    all.vertices.insert(all.vertices.end(), {t[0], t[1], t[2]});
+    all.triangles.push_back({b, b + 1, b + 2});
+  }
+  return all;
+}
+
+PlannedIncision plannedIncision(const Target& target) {
+  PlannedIncision pi;
+  pi.path = target.path;
+  pi.depthMm = target.depthMm;
+  pi.toleranceMm = target.toleranceMm;
+  pi.defaultInward = target.depthDirection;
+  return pi;
+}
+
+/// The achieved cut's fidelity (against the sweep) and accuracy (against the plan).
+void scoreCut(const Scenario& sc, const engine::Simulation& sim, const Scene& scene,
+              const engine::SurfaceMesh& surface, const LoopOutcome& loop, RunReport& report) {
+  const auto t0 = Clock::now();
+  CutSection& cut = report.cut;
+  cut.mode = sc.cut.mode == CutDef::Mode::Snap ? "snap" : "split";
+  const double h = scene.cellSize;
+  const TriangleSoup achieved = cutWalls(surface);
+  const FieldSampler sampler(scene.field);
+  const TriangleSoup swept = sweptInsideTissue(sim.cutter().sweptSurface(), sampler, sc.surfaceIso(), 0.5 * h);
+  const double tolerance = sc.target ? sc.target->toleranceMm : 1.0;
+  cut.achievedAreaMm2 = soupArea(achieved);
+  cut.sweptAreaInTissueMm2 = soupArea(swept);
+  if (!achieved.empty() || !swept.empty()) {
+    DistanceOptions d;
+    d.toleranceMm = tolerance;
+    d.spacingMm = std::min(tolerance, h) / 4;
+    cut.fidelity = scoreFidelity(achieved, swept, d);
+  }
+  if (sc.target) {
+    std::vector<NoGoFaces> noGo;
+    for (std::size_t i = 0; i < sc.tissues.size(); ++i)
+      if (sc.tissues[i].noGo) {
+        NoGoFaces f;
+        f.name = sc.tissues[i].name;
+        f.faces = cutWalls(surface, int(i));
+        const auto it = loop.noGoFirst.find(int(i));
+        const double first = it != loop.noGoFirst.end() ? it->second
+                             : (f.faces.empty() ? INFINITY : sc.simulation.duration);
+        f.creationTimesS.assign(f.faces.triangles.size(), first);
+        noGo.push_back(f);
+      }
+    cut.accuracy = scoreAccuracy(achieved, plannedIncision(*sc.target), noGo);
+    report.score = cut.accuracy->score;
+  }
+  report.timing.stageMs["score"] = msSince(t0);
+}
+
+// ---- outputs ---------------------------------------------------------------------------------
+
 engine::SurfaceMesh soupToMesh(const TriangleSoup& soup, std::uint8_t tag) {
   engine::SurfaceMesh m;
   m.positions = soup.vertices;
@@ -140,577 +541,148 @@ engine::SurfaceMesh soupToMesh(const TriangleSoup& soup, std::uint8_t tag) {
   return m;
 }
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty())
-    return 0;
-  std::sort(v.begin(), v.end());
-  const std::size_t i = std::min(v.size() - 1, std::size_t(std::ceil(p * double(v.size())) - 1));
-  return v[i];
-}
-
-bool showProgress(const RunOptions& o) {
-  return o.progress && ::isatty(2) && !std::getenv("CI");
-}
-
-/// Particles of a pin region, in rest space.
-std::vector<std::uint32_t> pinnedParticles(const PinRegion& pin, const engine::BodyDef& body) {
-  std::vector<std::uint32_t> out;
-  if (pin.kind == PinRegion::Kind::Tissue) {
-    std::set<std::uint32_t> s;
-    for (std::size_t c = 0; c < body.cellCount(); ++c)
-      if (body.cellTissue[c] == pin.tissueIndex)
-        for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
-          s.insert(body.cellParticles[k]);
-    return {s.begin(), s.end()};
-  }
-  for (std::uint32_t p = 0; p < body.particleCount(); ++p) {
-    const Eigen::Vector3d& r = body.restPositions[p];
-    bool in = false;
-    if (pin.kind == PinRegion::Kind::Box)
-      in = pin.box.contains(r);
-    else {
-      const double d = (r - pin.point).dot(pin.normal);
-      in = pin.positiveSide ? d >= 0 : d <= 0;
-    }
-    if (in)
-      out.push_back(p);
-  }
-  return out;
-}
-
-/// The output directory is built under this name and renamed at the end.
-fs::path stagingDir(const fs::path& out) {
-  fs::path s = out;
-  s += ".partial-" + std::to_string(::getpid());
-  return s;
-}
-
-} // namespace
-
-RunResult runScenario(const Scenario& sc, const RunOptions& options) {
-  const auto wall0 = Clock::now();
-  if (options.outDir.empty())
-    throw InputError("run: no output directory given; pass --out DIR");
-  const fs::path out = fs::absolute(options.outDir);
-  if (fs::exists(out) && !options.force)
-    throw InputError(out.string() + ": already exists; choose another --out directory or pass "
-                     "--force to replace it");
-  std::error_code ec;
-  // The highest folder this run creates, removed again if the run fails.
-  fs::path createdTop;
-  for (fs::path p = out.parent_path(); !p.empty() && !fs::exists(p); p = p.parent_path()) {
-    createdTop = p;
-    if (p == p.parent_path())
-      break;
-  }
-  fs::create_directories(out.parent_path(), ec);
-  const fs::path stage = stagingDir(out);
-  fs::remove_all(stage, ec);
-  if (!fs::create_directories(stage / "meshes", ec) || ec)
-    throw InputError(out.string() + ": cannot create the output directory (" + ec.message() +
-                     "); check that its parent is writable");
-  struct Cleanup {
-    fs::path p, createdTop;
-    bool keep = false;
-    ~Cleanup() {
-      if (keep)
-        return;
-      std::error_code e;
-      fs::remove_all(p, e);
-      if (createdTop.empty())
-        return;
-      // Only folders this run made and left empty.
-      for (auto it = fs::recursive_directory_iterator(createdTop, e); !e && it != fs::recursive_directory_iterator(); ++it)
-        if (!it->is_directory())
-          return;
-      fs::remove_all(createdTop, e);
-    }
-  } cleanup{stage, createdTop};
-
-  const int threads = options.threads >= 0 ? options.threads : sc.simulation.threads;
-  std::unique_ptr<tbb::global_control> threadLimit;
-  if (threads > 0)
-    threadLimit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
-  const bool progress = showProgress(options);
-
-  nlohmann::json report;
-  report["schema_version"] = kReportSchemaVersion;
-  report["scenario"] = {{"name", sc.name}, {"description", sc.description}, {"file", sc.sourceName},
-                        {"volume", sc.volume.sourceAsWritten}};
-  nlohmann::json warnings = sc.warnings;
-  StagePlan plan;
-
-  // ---- plan -------------------------------------------------------------------------------
-  const std::optional<Aabb> crop = cropRegion(sc);
-  const bool hasCut = !sc.instruments.empty();
-  plan.add("read", true);
-  plan.add("crop", crop.has_value(), crop ? "" : "volume.crop is none: the whole volume is used");
-  plan.add("classify", true);
-  plan.add("mesh", true);
-  plan.add("cut", hasCut, hasCut ? "" : "no instruments");
-  plan.add("excise", sc.cut.excise.has_value(), sc.cut.excise ? "" : "no cut.excise section");
-  plan.add("physics", sc.hasPhysics(), sc.hasPhysics() ? "" : "no simulation.physics section: the tissue is rigid");
-  const bool plastic = sc.hasPhysics() && sc.hasPlasticity();
-  plan.add("plasticity", plastic,
-           plastic ? "" : (sc.hasPhysics() ? "no tissue has creep > 0" : "no physics"));
-  plan.add("collision", false, "instrument-tissue contact is not simulated yet: the blade only cuts");
-  plan.add("render", sc.hasRender(), sc.hasRender() ? "" : "no render section: no GL context was created");
-  plan.add("score", true, "");
-  plan.add("report", true);
-
-  // ---- volume -----------------------------------------------------------------------------
-  auto t0 = Clock::now();
-  volumes::ReadOptions ro;
-  ro.maxVoxels = sc.volume.maxVoxels;
-  const volumes::Volume volume = volumes::readVolume(sc.volume.source, ro);
-  for (const auto& w : volume.info.warnings)
-    warnings.push_back(sc.volume.sourceAsWritten + ": " + w);
-  plan.ms["read"] = msSince(t0);
-  checkTargetInside(sc, volumes::worldBounds(volume));
-
-  t0 = Clock::now();
-  volumes::FieldOptions fo;
-  fo.spacingMm = sc.simulation.spacingMm;
-  if (crop) {
-    volumes::WorldBox box;
-    for (int a = 0; a < 3; ++a) {
-      box.min[a] = crop->min[a];
-      box.max[a] = crop->max[a];
-    }
-    fo.roi = box;
-  }
-  fo.tissues = tissueRanges(sc);
-  volumes::SampledField field = volumes::sampleField(volume, fo);
-  plan.ms["classify"] = msSince(t0);
-  report["volume"] = {{"dims", volume.info.dims},
-                      {"spacing_mm", volume.info.spacing},
-                      {"units", volume.info.units},
-                      {"lattice", field.dims},
-                      {"cell_size_mm", field.cellSize()}};
-  if (crop)
-    report["volume"]["crop_mm"] = {crop->min.x(), crop->min.y(), crop->min.z(),
-                                   crop->max.x(), crop->max.y(), crop->max.z()};
-
-  // ---- mesh -------------------------------------------------------------------------------
-  t0 = Clock::now();
-  engine::LatticeFieldView view;
-  view.dims = field.dims;
-  view.indexToWorld = field.indexToWorld;
-  view.values = field.values.data();
-  view.labels = field.labels.empty() ? nullptr : field.labels.data();
-  engine::MeshOptions mo;
-  mo.iso = sc.surfaceIso();
-  mo.materials = sc.materials();
-  engine::TissueMap map = engine::TissueMap::fromLattice(view, mo);
-  plan.ms["mesh"] = msSince(t0);
-  const double mass0 = map.totalMass();
-  const engine::SurfaceMesh surface0 = map.boundary();
-
-  engine::CutSettings cs;
-  cs.mode = sc.cut.mode == CutDef::Mode::Snap ? engine::CutMode::Snap : engine::CutMode::Split;
-  engine::Cutter cutter(map, cs);
-
-  // ---- physics ----------------------------------------------------------------------------
-  std::unique_ptr<engine::Solver> solver;
-  engine::BodyDef body;
-  std::vector<std::uint32_t> pinned;
-  std::vector<std::size_t> pinRegionOf;
-  if (sc.hasPhysics()) {
-    t0 = Clock::now();
-    body = map.body();
-    engine::SolverOptions so;
-    so.dt = sc.simulation.dt;
-    so.substeps = sc.simulation.substeps;
-    so.iterations = sc.simulation.iterations;
-    so.gravity = sc.simulation.gravity;
-    so.clusters.count = std::size_t(std::max(0, sc.simulation.physics->clusters));
-    so.clusters.radius = sc.simulation.physics->clusterRadiusMm;
-    solver = std::make_unique<engine::Solver>(body, so);
-    std::map<std::uint32_t, std::size_t> region;
-    for (std::size_t r = 0; r < sc.simulation.physics->pins.size(); ++r)
-      for (std::uint32_t p : pinnedParticles(sc.simulation.physics->pins[r], body))
-        region.emplace(p, r);
-    if (region.size() == body.particleCount())
-      throw InputError(sc.sourceName + ": simulation.physics.pins hold every particle; nothing "
-                       "could move. Pin only the borders");
-    for (std::size_t r = 0; r < sc.simulation.physics->pins.size(); ++r) {
-      bool any = false;
-      for (const auto& [p, rr] : region)
-        any |= rr == r;
-      if (!any)
-        warnings.push_back(sc.sourceName + ": simulation.physics.pins[" + std::to_string(r) +
-                           "] holds no particle of the cropped body");
-    }
-    for (const auto& [p, r] : region) {
-      pinned.push_back(p);
-      pinRegionOf.push_back(r);
-    }
-    solver->setPinned(pinned);
-    const auto& pins = sc.simulation.physics->pins;
-    const engine::BodyDef* bodyPtr = &body;
-    solver->setPinCallback([&pins, &pinned, &pinRegionOf, bodyPtr](double t, std::vector<Eigen::Vector3d>& targets) {
-      targets.resize(pinned.size());
-      for (std::size_t i = 0; i < pinned.size(); ++i)
-        targets[i] = bodyPtr->restPositions[pinned[i]] + pins[pinRegionOf[i]].offsetAt(t);
-    });
-    for (const auto& w : solver->warnings())
-      warnings.push_back("physics: " + w);
-    plan.ms["physics_setup"] = msSince(t0);
-  }
-
-  // ---- render -----------------------------------------------------------------------------
-  std::unique_ptr<RenderStage> renderer;
-  if (sc.hasRender()) {
-    fs::create_directories(stage / "frames");
-    renderer = makeRenderStage(sc, (stage / "frames").string());
-  }
-
-  // ---- the loop ---------------------------------------------------------------------------
-  const double dt = sc.simulation.dt;
-  const int steps = sc.simulation.steps;
-  const double h = field.cellSize();
-  std::vector<double> stepMs;
-  stepMs.reserve(steps);
-  double cutMs = 0, physicsMs = 0, renderMs = 0, bodyMs = 0;
-  std::size_t splitCells = 0, dissociated = 0, skipped = 0;
-  std::map<int, double> noGoFirst; // tissue -> first time a cut touched it
-  bool touchedTissue = false;
-  std::string unstable;
-  engine::SurfaceMesh surface = surface0;
-  bool surfaceStale = false;
-  int frameIndex = 0;
-  std::vector<std::pair<int, double>> frameTimes; // frame index, time
-  double firstContact = -1;
-
-  auto currentPositions = [&](const engine::SurfaceMesh& s) {
-    std::vector<float> pos(s.positions.size() * 3);
-    for (std::size_t i = 0; i < s.positions.size(); ++i) {
-      const Eigen::Vector3d p = solver ? solver->positions()[s.vertexParticle[i]] : s.positions[i];
-      for (int a = 0; a < 3; ++a)
-        pos[3 * i + a] = float(p[a]);
-    }
-    return pos;
-  };
-  auto renderFrame = [&](double t) {
-    const auto r0 = Clock::now();
-    if (surfaceStale) {
-      surface = map.boundary();
-      surfaceStale = false;
-      renderer->setTopology(surface);
-    }
-    std::vector<BladePose> blades;
-    for (const auto& ins : sc.instruments)
-      blades.push_back(ins.trajectory.poseAt(t));
-    std::vector<float> strain;
-    if (solver && renderer->wantsStrain()) {
-      const std::vector<double> perParticle = solver->strain();
-      strain.reserve(surface.vertexParticle.size());
-      for (std::uint32_t p : surface.vertexParticle)
-        strain.push_back(p < perParticle.size() ? float(perParticle[p]) : 0.0f);
-    }
-    renderer->frame(frameIndex, t, currentPositions(surface), blades, strain);
-    frameTimes.push_back({frameIndex, t});
-    ++frameIndex;
-    renderMs += msSince(r0);
-  };
-  if (renderer) {
-    renderer->setTopology(surface);
-    renderFrame(0.0);
-  }
-
-  for (int s = 0; s < steps && unstable.empty(); ++s) {
-    const auto s0 = Clock::now();
-    const double ta = s * dt, tb = (s + 1) * dt;
-    if (hasCut) {
-      const auto c0 = Clock::now();
-      std::vector<engine::SweptTriangle> tris;
-      for (const auto& ins : sc.instruments)
-        for (const EdgeQuad& q : ins.trajectory.sweep(ta, tb, 0.5 * h)) {
-          tris.push_back({q.corners[0], q.corners[1], q.corners[2]});
-          tris.push_back({q.corners[0], q.corners[2], q.corners[3]});
-        }
-      const engine::CutChange ch = cutter.cut(tris);
-      cutMs += msSince(c0);
-      splitCells += ch.splitCells;
-      dissociated += ch.dissociatedFaces;
-      skipped += ch.skippedCells;
-      if (ch.topologyChanged() || ch.waitingCells > 0) {
-        if (!touchedTissue)
-          firstContact = tb;
-        touchedTissue = true;
-      }
-      if (ch.topologyChanged()) {
-        surfaceStale = true;
-        const std::vector<std::uint8_t>& tissueOf = map.cellTissues();
-        for (const auto* list : {&ch.changedCells, &ch.newCells})
-          for (std::uint32_t c : *list)
-            if (sc.tissues[tissueOf[c]].noGo && !noGoFirst.count(tissueOf[c]))
-              noGoFirst[tissueOf[c]] = tb;
-        if (solver) {
-          const auto b0 = Clock::now();
-          const std::size_t oldCount = body.particleCount();
-          cutter.updateBody(body);
-          engine::TopologyChange tc;
-          // A particle split off one created in this same cut starts where that one's source is.
-          for (std::uint32_t src : ch.newParticleSource) {
-            while (src >= oldCount)
-              src = tc.newParticleSources[src - oldCount];
-            tc.newParticleSources.push_back(src);
-          }
-          tc.changedCells = ch.changedCells;
-          tc.removedCells = ch.removedCells;
-          for (std::size_t k = 0; k < ch.newCells.size(); ++k)
-            tc.newCells.push_back({ch.newCells[k], ch.newCellSource[k]});
-          solver->applyTopologyChange(body, tc);
-          bodyMs += msSince(b0);
-        }
-      }
-    }
-    if (solver) {
-      const auto p0 = Clock::now();
-      try {
-        solver->step();
-      } catch (const UnstableError& e) {
-        unstable = e.what();
-      }
-      physicsMs += msSince(p0);
-    }
-    stepMs.push_back(msSince(s0));
-    if (renderer && unstable.empty() && ((s + 1) % sc.render->everySteps == 0 || s + 1 == steps))
-      renderFrame(tb);
-    if (progress && (s % 10 == 0 || s + 1 == steps)) {
-      std::fprintf(stderr, "\r  step %d/%d  t = %.2f s  split cells %zu", s + 1, steps, tb, splitCells);
-      std::fflush(stderr);
-    }
-  }
-  if (progress)
-    std::fprintf(stderr, "\n");
-  plan.ms["cut"] = cutMs;
-  plan.ms["physics"] = physicsMs + bodyMs;
-  plan.ms["render"] = renderMs;
-  if (hasCut && !touchedTissue)
-    warnings.push_back("the blade never touched the tissue: check the trajectory against the "
-                       "volume (its world bounds are in report.volume)");
-
-  // Excision at the end of the cut: isolate the region and remove it.
-  if (sc.cut.excise) {
-    const auto e0 = Clock::now();
-    const ExciseDef& ex = *sc.cut.excise;
-    const Eigen::Vector3d down = sc.target ? sc.target->depthDirection : Eigen::Vector3d(0, 0, -1);
-    auto inside = [&](const Eigen::Vector3d& c) {
-      if (ex.kind == ExciseDef::Kind::Box)
-        return ex.box.contains(c);
-      // Prism under a closed loop: depth along `down`, inside the loop in the plane across it.
-      const double top = ex.loop.front().dot(-down);
-      const double depth = top - c.dot(-down);
-      if (depth < 0 || depth > ex.depthMm)
-        return false;
-      Eigen::Vector3d u = down.unitOrthogonal(), v = down.cross(u);
-      bool in = false;
-      const double px = c.dot(u), py = c.dot(v);
-      for (std::size_t i = 0, j = ex.loop.size() - 1; i < ex.loop.size(); j = i++) {
-        const double xi = ex.loop[i].dot(u), yi = ex.loop[i].dot(v), xj = ex.loop[j].dot(u), yj = ex.loop[j].dot(v);
-        if ((yi > py) != (yj > py) && px < (xj - xi) * (py - yi) / (yj - yi) + xi)
-          in = !in;
-      }
-      return in;
-    };
-    // Remove the pieces the cuts freed that lie in the region (by volume), never the largest.
-    const std::vector<int> piece = cutter.pieceOfCells();
-    std::map<int, std::pair<double, double>> volumeInOut; // piece -> (inside, total) mm^3
-    const std::vector<double>& cellVolume = map.cellVolumes();
-    for (std::uint32_t c = 0; c < piece.size(); ++c) {
-      if (piece[c] < 0)
-        continue;
-      auto& [in, all] = volumeInOut[piece[c]];
-      all += cellVolume[c];
-      if (inside(cutter.cellCentroid(c)))
-        in += cellVolume[c];
-    }
-    int largest = -1;
-    for (const auto& [p, v] : volumeInOut)
-      if (largest < 0 || v.second > volumeInOut[largest].second)
-        largest = p;
-    std::vector<std::uint32_t> doomed;
-    double removedVolume = 0;
-    for (std::uint32_t c = 0; c < piece.size(); ++c)
-      if (piece[c] >= 0 && piece[c] != largest && volumeInOut[piece[c]].first > 0.5 * volumeInOut[piece[c]].second) {
-        doomed.push_back(c);
-        removedVolume += cellVolume[c];
-      }
-    const engine::CutChange ch = cutter.exciseCells(doomed);
-    report["excision"] = {{"removed_cells", ch.removedCells.size()}, {"removed_volume_mm3", removedVolume}};
-    if (doomed.empty())
-      warnings.push_back("cut.excise: no piece inside the region was cut free, so nothing was removed");
-    surfaceStale = true;
-    plan.ms["excise"] = msSince(e0);
-  }
-
-  // ---- score ------------------------------------------------------------------------------
-  t0 = Clock::now();
-  if (surfaceStale) {
-    surface = map.boundary();
-    surfaceStale = false;
-  }
-  const TriangleSoup achieved = cutWalls(surface);
-  const FieldSampler sampler(field);
-  const TriangleSoup swept = sweptInsideTissue(cutter.sweptSurface(), sampler, sc.surfaceIso(), 0.5 * h);
-  const double tolerance = sc.target ? sc.target->toleranceMm : 1.0;
-  nlohmann::json cut;
-  cut["mode"] = sc.cut.mode == CutDef::Mode::Snap ? "snap" : "split";
-  cut["split_cells"] = splitCells;
-  cut["dissociated_faces"] = dissociated;
-  cut["unsupported_cells"] = skipped;
-  cut["achieved_area_mm2"] = soupArea(achieved);
-  cut["swept_area_in_tissue_mm2"] = soupArea(swept);
-  if (!achieved.empty() || !swept.empty()) {
-    DistanceOptions d;
-    d.toleranceMm = tolerance;
-    d.spacingMm = std::min(tolerance, h) / 4;
-    cut["fidelity"] = toJson(scoreFidelity(achieved, swept, d));
-  }
-  double score = 0;
-  if (sc.target) {
-    PlannedIncision pi;
-    pi.path = sc.target->path;
-    pi.depthMm = sc.target->depthMm;
-    pi.toleranceMm = sc.target->toleranceMm;
-    pi.defaultInward = sc.target->depthDirection;
-    std::vector<NoGoFaces> noGo;
-    for (std::size_t i = 0; i < sc.tissues.size(); ++i)
-      if (sc.tissues[i].noGo) {
-        NoGoFaces f;
-        f.name = sc.tissues[i].name;
-        f.faces = cutWalls(surface, int(i));
-        const double first = noGoFirst.count(int(i)) ? noGoFirst[int(i)] : (f.faces.empty() ? INFINITY : sc.simulation.duration);
-        f.creationTimesS.assign(f.faces.triangles.size(), first);
-        noGo.push_back(f);
-      }
-    const AccuracyResult acc = scoreAccuracy(achieved, pi, noGo);
-    cut["accuracy"] = toJson(acc);
-    score = acc.score;
-    report["score"] = score;
-    report["score_formula"] = "100*(0.30*completeness + 0.20*precision + 0.20*(1-min(1,mean/tol)) + "
-                              "0.20*(1-min(1,mean|depth error|/tol)) + 0.10*(1-min(1,damage/planned area))); "
-                              "0 for no cut; at most 40 if a no-go structure was touched";
-    engine::writeSurfaceMesh(soupToMesh(buildPlannedSurface(pi), 0), (stage / "meshes" / "planned.vtp").string());
-  } else {
-    report["score"] = nullptr;
-  }
-  report["cut"] = cut;
-  plan.ms["score"] = msSince(t0);
-
-  // ---- meshes, topology, timing -----------------------------------------------------------
-  t0 = Clock::now();
-  engine::writeSurfaceMesh(soupToMesh(achieved, std::uint8_t(engine::FaceTag::CutWall)),
-                           (stage / "meshes" / "cut_walls.vtp").string());
-  {
-    TriangleSoup all;
-    for (const auto& t : cutter.sweptSurface()) {
-      const std::uint32_t b = std::uint32_t(all.vertices.size());
-      all.vertices.insert(all.vertices.end(), {t[0], t[1], t[2]});
-      all.triangles.push_back({b, b + 1, b + 2});
-    }
-    engine::writeSurfaceMesh(soupToMesh(all, 0), (stage / "meshes" / "swept.vtp").string());
-  }
+/// meshes/*.vtp: the achieved cut, the sweep, the plan and the final (deformed) surface.
+void writeMeshes(const Scenario& sc, const engine::Simulation& sim, const engine::SurfaceMesh& surface,
+                 const fs::path& dir) {
+  fs::create_directories(dir);
+  engine::writeSurfaceMesh(soupToMesh(cutWalls(surface), std::uint8_t(engine::FaceTag::CutWall)),
+                           (dir / "cut_walls.vtp").string());
+  engine::writeSurfaceMesh(soupToMesh(sweptSoup(sim.cutter().sweptSurface()), 0),
+                           (dir / "swept.vtp").string());
+  if (sc.target)
+    engine::writeSurfaceMesh(soupToMesh(buildPlannedSurface(plannedIncision(*sc.target)), 0),
+                             (dir / "planned.vtp").string());
   engine::SurfaceMesh final = surface;
-  if (solver)
-    for (std::size_t i = 0; i < final.positions.size(); ++i)
-      final.positions[i] = solver->positions()[final.vertexParticle[i]];
+  const std::vector<Eigen::Vector3d>& x = sim.positions();
+  for (std::size_t i = 0; i < final.positions.size(); ++i)
+    final.positions[i] = x[final.vertexParticle[i]];
   std::vector<engine::PointScalars> scalars;
-  if (solver) {
+  if (const engine::Solver* solver = sim.solver()) {
     const std::vector<double> strain = solver->strain();
     engine::PointScalars ps{"strain", {}};
     for (std::uint32_t p : final.vertexParticle)
       ps.values.push_back(p < strain.size() ? float(strain[p]) : 0.0f);
     scalars.push_back(ps);
   }
-  engine::writeSurfaceMesh(final, (stage / "meshes" / "surface_final.vtp").string(), scalars);
+  engine::writeSurfaceMesh(final, (dir / "surface_final.vtp").string(), scalars);
+}
 
+void reportState(const engine::Simulation& sim, const LoopOutcome& loop, RunReport& report) {
+  const engine::TissueMap& map = sim.map();
   const engine::MapCounts counts = map.counts();
-  const bool valid = map.cgalValid();
-  report["topology"] = {{"cells", counts.cells},
-                        {"darts", counts.darts},
-                        {"particles", counts.vertices},
-                        {"edges", counts.edges},
-                        {"boundary_faces", counts.boundaryFaces},
-                        {"pieces", cutter.countPieces()},
-                        {"valid", valid},
-                        {"mass_g", map.totalMass()},
-                        {"mass_initial_g", mass0},
-                        {"mass_relative_change", mass0 > 0 ? (map.totalMass() - mass0) / mass0 : 0.0}};
-  plan.ms["report"] = msSince(t0);
-
-  if (solver) {
-    const auto& c = solver->counters();
-    report["stability"] = {{"nan_count", c.nanCount},
-                           {"inverted_clusters", c.invertedClusters},
-                           {"degenerate_clusters", c.degenerateClusters},
-                           {"pseudo_inverse_clamps", c.pseudoInverseClamps},
-                           {"speed_limit_hits", c.speedLimitHits},
-                           {"max_speed_mm_s", num(c.maxSpeed)},
-                           {"kinetic_energy_g_mm2_s2", num(c.kineticEnergy)},
-                           {"energy_drift_g_mm2_s2", num(c.energyDrift)},
-                           {"steps_rerun", c.stepsRerun},
-                           {"reclusterings", c.reclusterings},
-                           {"clusters", solver->clusterCount()},
-                           {"memberships", solver->membershipCount()},
-                           {"plastic_stage_ran", c.plasticStageRan}};
-    if (!unstable.empty())
-      report["stability"]["stopped"] = {{"step", solver->stepIndex()}, {"reason", unstable}};
+  TopologySection& t = report.topology;
+  t.cells = counts.cells;
+  t.darts = counts.darts;
+  t.particles = counts.vertices;
+  t.edges = counts.edges;
+  t.boundaryFaces = counts.boundaryFaces;
+  t.pieces = sim.cutter().countPieces();
+  t.valid = map.cgalValid();
+  t.massG = map.totalMass();
+  if (const engine::Solver* solver = sim.solver()) {
+    StabilitySection s;
+    s.counters = solver->counters();
+    s.clusters = solver->clusterCount();
+    s.memberships = solver->membershipCount();
+    if (!loop.unstable.empty())
+      s.stopped = StabilitySection::Stopped{solver->stepIndex(), loop.unstable};
+    report.stability = s;
   }
+}
+
+/// Key frames: first contact, mid-cut and the last frame.
+std::vector<KeyFrame> keyFrames(const LoopOutcome& loop) {
+  if (loop.frameTimes.empty())
+    return {};
+  auto frameAt = [&](double t) {
+    int best = loop.frameTimes.front().first;
+    double bestD = INFINITY;
+    for (const auto& [i, ft] : loop.frameTimes)
+      if (std::abs(ft - t) < bestD) {
+        bestD = std::abs(ft - t);
+        best = i;
+      }
+    return best;
+  };
+  const double end = loop.frameTimes.back().second;
+  const double contact = loop.firstContact >= 0 ? loop.firstContact : 0.0;
+  return {{"first contact", frameAt(contact)},
+          {"mid-cut", frameAt(0.5 * (contact + end))},
+          {"final", loop.frameTimes.back().first}};
+}
+
+/// The report's stages: the plan, with what actually ran.
+std::vector<StageRecord> executedStages(const StagePlan& plan, const Executed& done) {
+  std::vector<StageRecord> out;
+  for (const PlannedStage& s : plan.stages) {
+    StageRecord r{stageName(s.stage), s.run && done.stages.count(s.stage) > 0, s.reason};
+    if (s.run && !r.ran)
+      r.reason = "planned, but the run stopped before it (see stability.stopped)";
+    out.push_back(r);
+  }
+  return out;
+}
+
+RunReport startReport(const Scenario& sc) {
+  RunReport r;
+  r.scenario = {sc.name, sc.description, sc.sourceName, sc.volume.sourceAsWritten};
+  r.warnings = sc.warnings;
+  return r;
+}
+
+} // namespace
+
+RunResult runScenario(const Scenario& sc, const RunOptions& options) {
+  const auto wall0 = Clock::now();
+  OutputDir out(options.outDir, options.force);
+  const int threads = options.threads >= 0 ? options.threads : sc.simulation.threads;
+  std::unique_ptr<tbb::global_control> threadLimit;
+  if (threads > 0)
+    threadLimit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
+
+  const StagePlan plan = makePlan(sc);
+  Executed done;
+  RunReport report = startReport(sc);
+  report.timing.threads = threads;
+
+  const Scene scene = prepareScene(sc, plan, report, done);
+  std::unique_ptr<engine::Simulation> sim = makeSimulation(sc, plan, meshScene(sc, scene, report, done), report);
+  std::unique_ptr<RenderStage> renderer;
+  if (plan.runs(Stage::Render)) {
+    fs::create_directories(out.staging() / "frames");
+    renderer = makeRenderStage(sc, (out.staging() / "frames").string());
+  }
+  LoopOutcome loop = simulate(sc, plan, *sim, renderer.get(), options, report, done);
+  if (plan.runs(Stage::Excise) && loop.unstable.empty()) {
+    exciseRegion(sc, *sim, report, loop);
+    done.mark(Stage::Excise);
+  }
+
+  const engine::SurfaceMesh surface = sim->map().boundary();
+  scoreCut(sc, *sim, scene, surface, loop, report);
+  done.mark(Stage::Score);
+  const auto w0 = Clock::now();
+  writeMeshes(sc, *sim, surface, out.staging() / "meshes");
+  reportState(*sim, loop, report);
+  report.timing.stageMs["report"] = msSince(w0);
+  done.mark(Stage::Report);
   if (renderer) {
-    const nlohmann::json r = renderer->finish();
-    report["render"] = r;
-    nlohmann::json keys = nlohmann::json::array();
-    if (!frameTimes.empty()) {
-      auto frameAt = [&](double t) {
-        int best = frameTimes.front().first;
-        double bestD = INFINITY;
-        for (const auto& [i, ft] : frameTimes)
-          if (std::abs(ft - t) < bestD) {
-            bestD = std::abs(ft - t);
-            best = i;
-          }
-        return best;
-      };
-      const double end = frameTimes.back().second;
-      const double contact = firstContact >= 0 ? firstContact : 0.0;
-      keys.push_back({{"label", "first contact"}, {"frame", frameAt(contact)}});
-      keys.push_back({{"label", "mid-cut"}, {"frame", frameAt(0.5 * (contact + end))}});
-      keys.push_back({{"label", "final"}, {"frame", frameTimes.back().first}});
-    }
-    report["render"]["key_frames"] = keys;
+    report.render = renderer->finish(report.timing);
+    report.render->keyFrames = keyFrames(loop);
   }
+  report.stages = executedStages(plan, done);
+  report.timing.wallS = std::chrono::duration<double>(Clock::now() - wall0).count();
 
-  report["stages"] = plan.list;
-  nlohmann::json timing;
-  timing["wall_s"] = std::chrono::duration<double>(Clock::now() - wall0).count();
-  for (const auto& [k, v] : plan.ms)
-    timing["stage_ms"][k] = v;
-  timing["steps"] = stepMs.size();
-  timing["step_ms_p50"] = percentile(stepMs, 0.5);
-  timing["step_ms_p99"] = percentile(stepMs, 0.99);
-  timing["step_ms"] = stepMs;
-  timing["threads"] = threads;
-  report["timing"] = timing;
-  report["warnings"] = warnings;
-
-  writeFileAtomically(stage / "report.json", [&](std::ostream& o) { o << report.dump(2) << '\n'; });
+  const nlohmann::json json = toJson(report);
+  writeFileAtomically(out.staging() / "report.json", [&](std::ostream& o) { o << json.dump(2) << '\n'; });
   if (sc.report.html)
-    writeFileAtomically(stage / "report.html", [&](std::ostream& o) { o << reportHtml(report, stage.string()); });
-
-  // Publish the directory in one rename.
-  if (fs::exists(out))
-    fs::remove_all(out);
-  fs::rename(stage, out, ec);
-  if (ec)
-    throw InputError(out.string() + ": cannot move the finished run into place: " + ec.message());
-  cleanup.keep = true;
+    writeFileAtomically(out.staging() / "report.html",
+                        [&](std::ostream& o) { o << reportHtml(report, out.staging().string()); });
+  out.publish();
 
   RunResult result;
-  result.report = report;
-  result.exitCode = unstable.empty() ? 0 : 3;
+  result.report = std::move(report);
+  result.exitCode = loop.unstable.empty() ? 0 : 3;
   return result;
 }
 

@@ -65,10 +65,12 @@ inline fs::path testDir() {
 
 /// Runs the incise binary with @p args (already quoted where needed) and collects its exit
 /// code and both output streams (through files beside the test's directory).
-inline CommandResult runIncise(const std::string& args, const fs::path& scratch) {
+/// Runs incise with @p args; with @p inScratch, from inside the folder @p scratch.
+inline CommandResult runIncise(const std::string& args, const fs::path& scratch, bool inScratch = false) {
   const fs::path outFile = scratch.string() + ".stdout", errFile = scratch.string() + ".stderr";
   // CI=1: no progress line on stderr, so stderr holds only messages.
-  const std::string cmd = "CI=1 " + shellQuote(INCISE_BIN) + " " + args + " >" +
+  const std::string cd = inScratch ? "cd " + shellQuote(scratch.string()) + " && " : "";
+  const std::string cmd = cd + "CI=1 " + shellQuote(INCISE_BIN) + " " + args + " >" +
                           shellQuote(outFile.string()) + " 2>" + shellQuote(errFile.string());
   const int status = std::system(cmd.c_str());
   CommandResult r;

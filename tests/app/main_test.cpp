@@ -288,9 +288,10 @@ TEST(RunCommand, TargetOutsideTheVolumeIsRefused) {
                    "target.path[1]");
 }
 
-TEST(RunCommand, ExistingOutputIsRefusedWithoutForceAndReplacedWithIt) {
+TEST(RunCommand, ExistingOutputIsRefusedWithoutForceAndAnEarlierRunReplacedWithIt) {
   const fs::path dir = testDir();
   writeText(dir / "s.yaml", kSmallScenario);
+  writeText(dir / "out" / "report.json", "{}");
   writeText(dir / "out" / "old.txt", "from an earlier run");
   const std::string cmd = "run " + shellQuote((dir / "s.yaml").string()) + " --out " +
                           shellQuote((dir / "out").string());
@@ -299,7 +300,6 @@ TEST(RunCommand, ExistingOutputIsRefusedWithoutForceAndReplacedWithIt) {
   EXPECT_CONTAINS(refused.err, "already exists");
   EXPECT_CONTAINS(refused.err, "--force");
   EXPECT_TRUE(fs::exists(dir / "out" / "old.txt")); // untouched
-  EXPECT_FALSE(fs::exists(dir / "out" / "report.json"));
 
   const auto forced = runIncise(cmd + " --force", dir);
   ASSERT_EQ(forced.exitCode, 0) << forced.err;
@@ -308,9 +308,31 @@ TEST(RunCommand, ExistingOutputIsRefusedWithoutForceAndReplacedWithIt) {
   expectOnly(dir, {"s.yaml", "out"});
 }
 
+TEST(RunCommand, ForceNeverReplacesAFolderThatIsNotARun) {
+  // --out . --force in a folder of the user's files must delete nothing.
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  writeText(dir / "notes.txt", "the user's own file");
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out . --force", dir, true);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "--force replaces only");
+  EXPECT_TRUE(fs::is_regular_file(dir / "notes.txt"));
+  expectOnly(dir, {"s.yaml", "notes.txt"});
+}
+
+TEST(RunCommand, TrailingSlashAndRelativeOutputWork) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  const auto r = runIncise("run s.yaml --out runs/first/", dir, true);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_TRUE(fs::is_regular_file(dir / "runs" / "first" / "report.json"));
+  expectOnly(dir, {"s.yaml", "runs"});
+}
+
 TEST(RunCommand, FailedForcedRunKeepsTheOldOutput) {
   // --force replaces the old directory only with a finished run.
   const fs::path dir = testDir();
+  writeText(dir / "out" / "report.json", "{}");
   writeText(dir / "out" / "old.txt", "from an earlier run");
   writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n");
   const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --force --out " +

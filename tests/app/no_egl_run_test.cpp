@@ -62,8 +62,8 @@ TEST(NoEglRun, SceneWithoutRenderNeverLoadsEgl) {
   const auto result = incise::scenarios::runScenario(sc, options);
   EXPECT_EQ(result.exitCode, 0);
   // The run did the work a rendering run would surround: it cut and stepped the solver.
-  EXPECT_GT(result.report["cut"]["dissociated_faces"].get<int>(), 0);
-  EXPECT_TRUE(result.report.contains("stability"));
+  EXPECT_GT(result.report.cut.dissociatedFaces, 0u);
+  EXPECT_TRUE(result.report.stability.has_value());
   EXPECT_TRUE(fs::is_regular_file(out / "report.json"));
   EXPECT_TRUE(fs::is_regular_file(out / "report.html"));
   EXPECT_FALSE(fs::exists(out / "frames"));

@@ -66,7 +66,7 @@ void BM_ErrorVsRunTime(benchmark::State& state) {
     ro.force = true;
     ro.progress = false;
     const auto t0 = Clock::now();
-    report = incise::scenarios::runScenario(sc, ro).report;
+    report = incise::scenarios::toJson(incise::scenarios::runScenario(sc, ro).report);
     state.SetIterationTime(std::chrono::duration<double>(Clock::now() - t0).count());
   }
   fs::remove_all(benchDir() / "run");

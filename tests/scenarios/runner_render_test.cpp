@@ -46,9 +46,10 @@ TEST(RunnerRender, TheCutIsVisibleInTheFrames) {
   o.progress = false;
   const RunResult r = runScenario(shortDefault(), o);
   ASSERT_EQ(r.exitCode, 0);
-  ASSERT_GE(r.report["render"]["frames"].get<int>(), 2);
+  ASSERT_TRUE(r.report.render.has_value());
+  ASSERT_GE(r.report.render->frames, 2);
   const auto first = incise::render::readPng((out / "frames" / "frame_00000.png").string());
-  const int last = r.report["render"]["frames"].get<int>() - 1;
+  const int last = r.report.render->frames - 1;
   char name[32];
   std::snprintf(name, sizeof name, "frame_%05d.png", last);
   const auto final = incise::render::readPng((out / "frames" / name).string());
@@ -73,11 +74,11 @@ TEST(RunnerRender, NoRenderSectionMeansNoFramesAndAStageMarkedSkipped) {
   const RunResult r = runScenario(sc, o);
   EXPECT_FALSE(fs::exists(out / "frames"));
   bool found = false;
-  for (const auto& s : r.report["stages"])
-    if (s["name"] == "render") {
+  for (const auto& s : r.report.stages)
+    if (s.name == "render") {
       found = true;
-      EXPECT_FALSE(s["ran"].get<bool>());
-      EXPECT_TRUE(s.contains("reason"));
+      EXPECT_FALSE(s.ran);
+      EXPECT_FALSE(s.reason.empty());
     }
   EXPECT_TRUE(found);
 }

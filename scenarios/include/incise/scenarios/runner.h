@@ -14,14 +14,10 @@
 #include <functional>
 #include <string>
 
-#include <nlohmann/json.hpp>
-
+#include "incise/scenarios/report.h"
 #include "incise/scenarios/scenario.h"
 
 namespace incise::scenarios {
-
-/// The schema version of report.json; bump it when a key changes meaning.
-constexpr int kReportSchemaVersion = 1;
 
 struct RunOptions {
   std::string outDir;   ///< output directory (created)
@@ -32,7 +28,7 @@ struct RunOptions {
 
 /// What a run ended with.
 struct RunResult {
-  nlohmann::json report; ///< the content of report.json
+  RunReport report;      ///< what report.json says
   int exitCode = 0;      ///< 0 done, 3 stopped because the simulation became unstable
 };
 
@@ -40,10 +36,5 @@ struct RunResult {
 /// run starts (unwritable or existing output directory, a target outside the volume, ...);
 /// a run that becomes unstable still writes its report, with exitCode 3.
 RunResult runScenario(const Scenario& scenario, const RunOptions& options);
-
-/// The HTML page of a report (self-contained: inline SVG plots, key frames as data URIs).
-/// @param[in] report  report.json's content
-/// @param[in] outDir  where frames/ are, for the key frames
-std::string reportHtml(const nlohmann::json& report, const std::string& outDir);
 
 } // namespace incise::scenarios

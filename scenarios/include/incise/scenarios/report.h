@@ -1,0 +1,139 @@
+// What a run reports, as one typed struct. The run fills it, toJson() is the only writer of
+// report.json, and report.html and the command line read the struct, never JSON keys.
+// Every number carries its unit in its name (mm, mm2, mm3, g, s, ms).
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "incise/engine/solver.h"
+#include "incise/scenarios/scoring.h"
+
+namespace incise::scenarios {
+
+/// The schema version of report.json; bump it when a key changes meaning.
+constexpr int kReportSchemaVersion = 2;
+
+/// One stage of the plan as executed (its time is in TimingSection::stageMs).
+struct StageRecord {
+  std::string name;            ///< "read", "mesh", "cut", ...
+  bool ran = false;            ///< whether it ran
+  std::string reason;          ///< why it did not run (empty when it ran)
+};
+
+struct ScenarioSection {
+  std::string name, description;
+  std::string file;    ///< the scenario file as named in messages
+  std::string volume;  ///< the volume as written in the scenario
+};
+
+struct VolumeSection {
+  std::array<int, 3> dims{0, 0, 0};            ///< voxels of the file
+  std::array<double, 3> spacingMm{1, 1, 1};    ///< voxel spacing, mm
+  std::string units;                           ///< "HU" or "raw"
+  std::array<int, 3> lattice{0, 0, 0};         ///< samples of the simulation lattice
+  double cellSizeMm = 0;                       ///< lattice cell size, mm
+  std::optional<std::array<double, 6>> cropMm; ///< x0 y0 z0 x1 y1 z1, mm; unset: whole volume
+};
+
+struct CutSection {
+  std::string mode = "split";          ///< "split" or "snap"
+  std::size_t splitCells = 0;          ///< cells split by the blade
+  std::size_t dissociatedFaces = 0;    ///< faces turned into pairs of cut walls
+  std::size_t unsupportedCells = 0;    ///< crossed cells whose cut pattern is not supported
+  double achievedAreaMm2 = 0;          ///< area of the cut walls (one side), mm^2
+  double sweptAreaInTissueMm2 = 0;     ///< area of the swept surface inside tissue, mm^2
+  std::optional<SurfaceDistance> fidelity; ///< achieved against swept (when either exists)
+  std::optional<AccuracyResult> accuracy;  ///< achieved against the plan (with a target)
+};
+
+struct ExcisionSection {
+  std::size_t removedCells = 0;
+  double removedVolumeMm3 = 0;
+};
+
+struct TopologySection {
+  std::size_t cells = 0, darts = 0, particles = 0, edges = 0, boundaryFaces = 0, pieces = 0;
+  bool valid = false;          ///< CGAL's validity check of the final map
+  double massG = 0;            ///< final total mass, g
+  double massInitialG = 0;     ///< total mass after meshing, g
+  double massRelativeChange() const { return massInitialG > 0 ? (massG - massInitialG) / massInitialG : 0.0; }
+};
+
+struct StabilitySection {
+  engine::StabilityCounters counters;
+  std::size_t clusters = 0;       ///< clusters at the end
+  std::size_t memberships = 0;    ///< particle-cluster memberships at the end
+  struct Stopped {
+    std::size_t step = 0;
+    std::string reason;
+  };
+  std::optional<Stopped> stopped; ///< set when the run stopped because the solver gave up
+};
+
+struct KeyFrame {
+  std::string label; ///< "first contact", "mid-cut", "final"
+  int frame = 0;     ///< frame index (frames/frame_NNNNN.png)
+};
+
+struct RenderSection {
+  int frames = 0, width = 0, height = 0;
+  int topologyUploads = 0;          ///< boundary re-uploads after cuts
+  std::string gl;                   ///< GL renderer string
+  std::string colorMode = "tissue"; ///< "tissue" or "strain"
+  std::optional<std::string> video; ///< frames/video.mp4 when one was encoded
+  std::string videoNote;            ///< why there is no video
+  std::vector<std::string> warnings;
+  std::vector<KeyFrame> keyFrames;
+};
+
+struct TimingSection {
+  double wallS = 0;                        ///< whole run, s
+  std::map<std::string, double> stageMs;   ///< per stage, ms
+  std::vector<double> stepMs;              ///< per step, ms (cut, topology and physics)
+  std::vector<std::uint8_t> stepCut;       ///< per step: 1 when the cut changed the topology
+  int threads = 0;                         ///< worker threads asked for (0: all cores)
+  double renderFrameMsMean = 0;            ///< mean time to draw one frame, ms (render only)
+  double pngFlushMs = 0;                   ///< wait for the PNG writer at the end, ms
+};
+
+/// Percentile statistics of a run's step times, derived from TimingSection.
+struct StepTimeStats {
+  double p50 = 0, p99 = 0;             ///< all steps, ms
+  double p99Cut = 0, p99Plain = 0;     ///< steps that changed the topology / the others, ms
+  std::size_t cutSteps = 0, plainSteps = 0;
+};
+StepTimeStats stepTimeStats(const TimingSection& timing);
+
+struct RunReport {
+  ScenarioSection scenario;
+  VolumeSection volume;
+  std::optional<double> score;       ///< 0..100 with a target
+  CutSection cut;
+  std::optional<ExcisionSection> excision;
+  TopologySection topology;
+  std::optional<StabilitySection> stability; ///< when physics ran
+  std::optional<RenderSection> render;       ///< when frames were drawn
+  std::vector<StageRecord> stages;           ///< the plan as executed
+  TimingSection timing;
+  std::vector<std::string> warnings;
+};
+
+/// The score formula as the report states it.
+extern const char* const kScoreFormula;
+
+/// report.json's content.
+nlohmann::json toJson(const RunReport& report);
+
+/// The HTML page of a report (self-contained: inline SVG plots, key frames as data URIs).
+/// @param[in] report  the report
+/// @param[in] outDir  where frames/ are, for the key frames
+std::string reportHtml(const RunReport& report, const std::string& outDir);
+
+} // namespace incise::scenarios

@@ -1,0 +1,37 @@
+// The output directory of a run as one transaction: the run writes into a staging folder
+// beside the destination, and publish() renames it into place. Until then the destination is
+// untouched; if the run fails, the destructor removes the staging folder and any parent
+// folders that this run created and left empty.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace incise::scenarios {
+
+class OutputDir {
+public:
+  /// Checks the destination and creates the staging folder.
+  /// @param[in] outDir  the destination as given (relative paths and a trailing slash work)
+  /// @param[in] force   replace an existing destination, but only one that holds a report of
+  ///                    an earlier run (report.json) or is empty: never any other folder
+  /// @throws InputError naming the folder and the fix
+  OutputDir(const std::string& outDir, bool force);
+  ~OutputDir();
+  OutputDir(const OutputDir&) = delete;
+  OutputDir& operator=(const OutputDir&) = delete;
+
+  /// The staging folder; everything the run writes goes under it.
+  const std::filesystem::path& staging() const { return stage_; }
+  /// The destination.
+  const std::filesystem::path& destination() const { return out_; }
+  /// Moves the staging folder into place (replacing an earlier run's folder with --force).
+  /// @throws InputError when the rename fails
+  void publish();
+
+private:
+  std::filesystem::path out_, stage_, createdTop_;
+  bool published_ = false;
+};
+
+} // namespace incise::scenarios

@@ -1,0 +1,166 @@
+// report.json: the one writer of a RunReport.
+
+#include "incise/scenarios/report.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace incise::scenarios {
+namespace {
+
+using nlohmann::json;
+
+/// A number for JSON: null when not finite.
+json num(double v) { return std::isfinite(v) ? json(v) : json(); }
+
+/// The p-quantile (nearest rank) of @p v, 0 when empty.
+double percentile(std::vector<double> v, double p) {
+  if (v.empty())
+    return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t i = std::min(v.size() - 1, std::size_t(std::ceil(p * double(v.size())) - 1));
+  return v[i];
+}
+
+json toJson(const StabilitySection& s) {
+  const engine::StabilityCounters& c = s.counters;
+  json j = {{"nan_count", c.nanCount},
+            {"inverted_clusters", c.invertedClusters},
+            {"degenerate_clusters", c.degenerateClusters},
+            {"pseudo_inverse_clamps", c.pseudoInverseClamps},
+            {"speed_limit_hits", c.speedLimitHits},
+            {"max_speed_mm_s", num(c.maxSpeed)},
+            {"kinetic_energy_g_mm2_s2", num(c.kineticEnergy)},
+            {"energy_drift_g_mm2_s2", num(c.energyDrift)},
+            {"steps_rerun", c.stepsRerun},
+            {"reclusterings", c.reclusterings},
+            {"clusters", s.clusters},
+            {"memberships", s.memberships},
+            {"plastic_stage_ran", c.plasticStageRan}};
+  if (s.stopped)
+    j["stopped"] = {{"step", s.stopped->step}, {"reason", s.stopped->reason}};
+  return j;
+}
+
+json toJson(const RenderSection& r) {
+  json j = {{"frames", r.frames},
+            {"width", r.width},
+            {"height", r.height},
+            {"topology_uploads", r.topologyUploads},
+            {"gl", r.gl},
+            {"color_mode", r.colorMode},
+            {"warnings", r.warnings},
+            {"video", r.video ? json(*r.video) : json()}};
+  if (!r.videoNote.empty())
+    j["video_note"] = r.videoNote;
+  json keys = json::array();
+  for (const KeyFrame& k : r.keyFrames)
+    keys.push_back({{"label", k.label}, {"frame", k.frame}});
+  j["key_frames"] = keys;
+  return j;
+}
+
+json toJson(const TimingSection& t) {
+  const StepTimeStats s = stepTimeStats(t);
+  json j;
+  j["wall_s"] = t.wallS;
+  j["stage_ms"] = json::object();
+  for (const auto& [k, v] : t.stageMs)
+    j["stage_ms"][k] = v;
+  j["steps"] = t.stepMs.size();
+  j["step_ms_p50"] = s.p50;
+  j["step_ms_p99"] = s.p99;
+  j["cut_steps"] = s.cutSteps;
+  j["step_ms_p99_cut"] = s.p99Cut;
+  j["step_ms_p99_plain"] = s.p99Plain;
+  j["step_ms"] = t.stepMs;
+  j["step_cut"] = t.stepCut;
+  j["threads"] = t.threads;
+  if (t.renderFrameMsMean > 0 || t.pngFlushMs > 0) {
+    j["render_frame_ms_mean"] = t.renderFrameMsMean;
+    j["png_flush_ms"] = t.pngFlushMs;
+  }
+  return j;
+}
+
+} // namespace
+
+const char* const kScoreFormula =
+    "100*(0.30*completeness + 0.20*precision + 0.20*(1-min(1,mean/tol)) + "
+    "0.20*(1-min(1,mean|depth error|/tol)) + 0.10*(1-min(1,damage/planned area))); "
+    "0 for no cut; at most 40 if a no-go structure was touched";
+
+StepTimeStats stepTimeStats(const TimingSection& t) {
+  StepTimeStats s;
+  std::vector<double> cut, plain;
+  for (std::size_t i = 0; i < t.stepMs.size(); ++i)
+    (i < t.stepCut.size() && t.stepCut[i] ? cut : plain).push_back(t.stepMs[i]);
+  s.p50 = percentile(t.stepMs, 0.5);
+  s.p99 = percentile(t.stepMs, 0.99);
+  s.p99Cut = percentile(cut, 0.99);
+  s.p99Plain = percentile(plain, 0.99);
+  s.cutSteps = cut.size();
+  s.plainSteps = plain.size();
+  return s;
+}
+
+json toJson(const RunReport& r) {
+  json j;
+  j["schema_version"] = kReportSchemaVersion;
+  j["scenario"] = {{"name", r.scenario.name},
+                   {"description", r.scenario.description},
+                   {"file", r.scenario.file},
+                   {"volume", r.scenario.volume}};
+  const VolumeSection& v = r.volume;
+  j["volume"] = {{"dims", v.dims},         {"spacing_mm", v.spacingMm},
+                 {"units", v.units},       {"lattice", v.lattice},
+                 {"cell_size_mm", v.cellSizeMm}};
+  if (v.cropMm)
+    j["volume"]["crop_mm"] = *v.cropMm;
+  j["score"] = r.score ? json(*r.score) : json();
+  if (r.score)
+    j["score_formula"] = kScoreFormula;
+  const CutSection& c = r.cut;
+  json cut = {{"mode", c.mode},
+              {"split_cells", c.splitCells},
+              {"dissociated_faces", c.dissociatedFaces},
+              {"unsupported_cells", c.unsupportedCells},
+              {"achieved_area_mm2", c.achievedAreaMm2},
+              {"swept_area_in_tissue_mm2", c.sweptAreaInTissueMm2}};
+  if (c.fidelity)
+    cut["fidelity"] = toJson(*c.fidelity);
+  if (c.accuracy)
+    cut["accuracy"] = toJson(*c.accuracy);
+  j["cut"] = cut;
+  if (r.excision)
+    j["excision"] = {{"removed_cells", r.excision->removedCells},
+                     {"removed_volume_mm3", r.excision->removedVolumeMm3}};
+  const TopologySection& t = r.topology;
+  j["topology"] = {{"cells", t.cells},
+                   {"darts", t.darts},
+                   {"particles", t.particles},
+                   {"edges", t.edges},
+                   {"boundary_faces", t.boundaryFaces},
+                   {"pieces", t.pieces},
+                   {"valid", t.valid},
+                   {"mass_g", t.massG},
+                   {"mass_initial_g", t.massInitialG},
+                   {"mass_relative_change", t.massRelativeChange()}};
+  if (r.stability)
+    j["stability"] = toJson(*r.stability);
+  if (r.render)
+    j["render"] = toJson(*r.render);
+  json stages = json::array();
+  for (const StageRecord& s : r.stages) {
+    json e = {{"name", s.name}, {"ran", s.ran}};
+    if (!s.reason.empty())
+      e["reason"] = s.reason;
+    stages.push_back(e);
+  }
+  j["stages"] = stages;
+  j["timing"] = toJson(r.timing);
+  j["warnings"] = r.warnings;
+  return j;
+}
+
+} // namespace incise::scenarios
