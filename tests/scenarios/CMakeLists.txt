@@ -4,3 +4,5 @@ incise_add_test(NAME trajectory_test SOURCES trajectory_test.cpp LIBS incise_sce
 if(INCISE_WITH_RENDER)
   incise_add_test(NAME runner_render_test SOURCES runner_render_test.cpp LIBS incise_scenarios)
 endif()
+incise_add_test(NAME report_test SOURCES report_test.cpp LIBS incise_scenarios)
+incise_add_test(NAME plan_test SOURCES plan_test.cpp LIBS incise_scenarios)
