@@ -1,7 +1,8 @@
 // The incise command line: parses arguments and calls the modules.
 //
 // Exit codes: 0 success, 1 internal error, 2 bad input (file, value or option), 3 a
-// simulation that could not be kept stable.
+// simulation that could not be kept stable, 130 / 143 a run stopped by SIGINT / SIGTERM (its
+// report, marked incomplete, is written).
 
 #include <iostream>
 #include <string>
@@ -80,6 +81,9 @@ int runRun(const std::string& path, const std::vector<std::string>& overrides,
   std::cout << "wrote " << options.outDir << "/report.json\n";
   for (const auto& w : r.warnings)
     std::cerr << "warning: " << w << '\n';
+  if (!r.completeness.complete)
+    std::cerr << "stopped after step " << r.completeness.stepsDone << " of " << r.completeness.stepsPlanned
+              << "; the report covers the steps done\n";
   if (r.stability && r.stability->stopped)
     std::cerr << "unstable: " << r.stability->stopped->reason << '\n';
   return result.exitCode;

@@ -1,6 +1,13 @@
 #include "output_dir.h"
 
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/file.h>
 #include <unistd.h>
+
+#include <cerrno>
+
+#include <cstring>
 
 #include "incise/base/error.h"
 
@@ -44,6 +51,8 @@ OutputDir::OutputDir(const std::string& outDir, bool force) {
       break;
   }
   fs::create_directories(out_.parent_path(), ec);
+  lock();
+  removeStaleStaging();
   stage_ = out_;
   stage_ += ".partial-" + std::to_string(::getpid());
   fs::remove_all(stage_, ec);
@@ -53,9 +62,13 @@ OutputDir::OutputDir(const std::string& outDir, bool force) {
 }
 
 OutputDir::~OutputDir() {
+  std::error_code e;
+  if (lockFd_ >= 0) {
+    fs::remove(lockPath_, e);
+    ::close(lockFd_);
+  }
   if (published_)
     return;
-  std::error_code e;
   fs::remove_all(stage_, e);
   if (createdTop_.empty())
     return;
@@ -65,6 +78,41 @@ OutputDir::~OutputDir() {
     if (!it->is_directory())
       return;
   fs::remove_all(createdTop_, e);
+}
+
+void OutputDir::lock() {
+  lockPath_ = out_;
+  lockPath_ += ".lock";
+  lockFd_ = ::open(lockPath_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lockFd_ < 0)
+    throw InputError(out_.string() + ": cannot create the lock file " + lockPath_.string() + " (" +
+                     std::strerror(errno) + "); check that the folder is writable");
+  if (::flock(lockFd_, LOCK_EX | LOCK_NB) != 0) {
+    ::close(lockFd_);
+    lockFd_ = -1; // the file belongs to the run that holds it
+    throw InputError(out_.string() + ": another incise run is writing there now (it holds " +
+                     lockPath_.string() + "); wait for it or choose another --out directory");
+  }
+}
+
+void OutputDir::removeStaleStaging() const {
+  // Only folders named <out>.partial-<pid>, whose process is gone: what a killed run left.
+  const std::string prefix = out_.filename().string() + ".partial-";
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(out_.parent_path(), ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0)
+      continue;
+    const std::string digits = name.substr(prefix.size());
+    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const pid_t pid = pid_t(std::stol(digits));
+    if (pid > 0 && (::kill(pid, 0) == 0 || errno != ESRCH))
+      continue; // still running (or not ours to judge)
+    std::error_code e;
+    if (entry.is_directory(e))
+      fs::remove_all(entry.path(), e);
+  }
 }
 
 void OutputDir::publish() {

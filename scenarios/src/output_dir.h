@@ -1,7 +1,10 @@
 // The output directory of a run as one transaction: the run writes into a staging folder
 // beside the destination, and publish() renames it into place. Until then the destination is
 // untouched; if the run fails, the destructor removes the staging folder and any parent
-// folders that this run created and left empty.
+// folders that this run created and left empty. A lock file beside the destination
+// (<out>.lock, advisory flock) keeps a second run from writing to the same place, and
+// staging folders left by runs that died (<out>.partial-<pid> of a process that no longer
+// exists) are removed when the next run takes the lock.
 #pragma once
 
 #include <filesystem>
@@ -30,7 +33,11 @@ public:
   void publish();
 
 private:
-  std::filesystem::path out_, stage_, createdTop_;
+  void lock();
+  void removeStaleStaging() const;
+
+  std::filesystem::path out_, stage_, createdTop_, lockPath_;
+  int lockFd_ = -1;
   bool published_ = false;
 };
 

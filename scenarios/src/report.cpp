@@ -107,6 +107,12 @@ StepTimeStats stepTimeStats(const TimingSection& t) {
 json toJson(const RunReport& r) {
   json j;
   j["schema_version"] = kReportSchemaVersion;
+  j["complete"] = r.completeness.complete;
+  j["steps_planned"] = r.completeness.stepsPlanned;
+  j["steps_done"] = r.completeness.stepsDone;
+  if (!r.completeness.complete) {
+    j["stopped_by"] = r.completeness.stopSignal == 2 ? "SIGINT" : "SIGTERM";
+  }
   j["scenario"] = {{"name", r.scenario.name},
                    {"description", r.scenario.description},
                    {"file", r.scenario.file},

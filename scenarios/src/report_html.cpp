@@ -154,6 +154,9 @@ std::string headlineCards(const RunReport& r) {
   card("simulator error (HD95)", fid ? std::optional<double>(fid->hd95Mm) : std::nullopt, "mm");
   card("run time", r.timing.wallS, "s");
   o << "</div>";
+  if (!r.completeness.complete)
+    o << "<p class='bad'><b>Incomplete run</b>: stopped by a signal after step " << r.completeness.stepsDone
+      << " of " << r.completeness.stepsPlanned << "; the figures cover the steps done.</p>";
   if (acc && acc->noGo.touched)
     o << "<p class='bad'><b>A no-go structure was cut</b> (" << fmt(acc->noGo.areaMm2, 3, "mm&sup2;")
       << ", first at " << fmt(acc->noGo.firstTimeS, 3, "s") << "): the score is capped at 40.</p>";

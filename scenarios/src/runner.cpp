@@ -3,10 +3,12 @@
 // typed struct that they fill in turn.
 #include "incise/scenarios/runner.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <csignal>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -64,6 +66,43 @@ struct FieldSampler {
     const double c01 = v(0, 0, 1) * (1 - fx) + v(1, 0, 1) * fx, c11 = v(0, 1, 1) * (1 - fx) + v(1, 1, 1) * fx;
     return float((c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz);
   }
+};
+
+/// SIGINT and SIGTERM during a run: the first asks the loop to stop after the current step
+/// (the run then writes what it has and exits 128 + the signal); a second one ends the
+/// process as the signal normally would.
+volatile std::sig_atomic_t gStopSignal = 0;
+
+extern "C" void onStopSignal(int sig) {
+  if (gStopSignal != 0) {
+    ::signal(sig, SIG_DFL);
+    ::raise(sig);
+    return;
+  }
+  gStopSignal = sig;
+}
+
+/// Installs the stop handlers for the life of a run and restores the previous ones.
+class StopSignals {
+public:
+  StopSignals() {
+    gStopSignal = 0;
+    struct sigaction sa {};
+    sa.sa_handler = onStopSignal;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(SIGINT, &sa, &oldInt_);
+    ::sigaction(SIGTERM, &sa, &oldTerm_);
+  }
+  ~StopSignals() {
+    ::sigaction(SIGINT, &oldInt_, nullptr);
+    ::sigaction(SIGTERM, &oldTerm_, nullptr);
+  }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+  static int received() { return int(gStopSignal); }
+
+private:
+  struct sigaction oldInt_ {}, oldTerm_ {};
 };
 
 /// The stages that actually executed, so the report's stages are the plan as executed.
@@ -309,7 +348,7 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   const int steps = sc.simulation.steps;
   TimingSection& timing = report.timing;
   double cutMs = 0, physicsMs = 0;
-  for (int s = 0; s < steps && out.unstable.empty(); ++s) {
+  for (int s = 0; s < steps && out.unstable.empty() && !StopSignals::received(); ++s) {
     const auto s0 = Clock::now();
     const double ta = s * dt, tb = (s + 1) * dt;
     const engine::StepResult r =
@@ -344,6 +383,15 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   }
   if (progress)
     std::fprintf(stderr, "\n");
+  if (const int sig = StopSignals::received()) {
+    report.completeness.complete = false;
+    report.completeness.stopSignal = sig;
+    report.warnings.push_back(std::string("the run was stopped by ") + (sig == SIGINT ? "SIGINT" : "SIGTERM") +
+                              " after step " + std::to_string(timing.stepMs.size()) + " of " +
+                              std::to_string(steps) + ": the results cover the steps done");
+  }
+  report.completeness.stepsPlanned = std::size_t(steps);
+  report.completeness.stepsDone = timing.stepMs.size();
   if (cutting) {
     timing.stageMs["cut"] = cutMs;
     done.mark(Stage::Cut);
@@ -617,7 +665,7 @@ std::vector<StageRecord> executedStages(const StagePlan& plan, const Executed& d
   for (const PlannedStage& s : plan.stages) {
     StageRecord r{stageName(s.stage), s.run && done.stages.count(s.stage) > 0, s.reason};
     if (s.run && !r.ran)
-      r.reason = "planned, but the run stopped before it (see stability.stopped)";
+      r.reason = "planned, but the run stopped before it (see stability.stopped and complete)";
     out.push_back(r);
   }
   return out;
@@ -635,6 +683,7 @@ RunReport startReport(const Scenario& sc) {
 RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   const auto wall0 = Clock::now();
   OutputDir out(options.outDir, options.force);
+  const StopSignals stopSignals;
   const int threads = options.threads >= 0 ? options.threads : sc.simulation.threads;
   std::unique_ptr<tbb::global_control> threadLimit;
   if (threads > 0)
@@ -653,7 +702,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
     renderer = makeRenderStage(sc, (out.staging() / "frames").string());
   }
   LoopOutcome loop = simulate(sc, plan, *sim, renderer.get(), options, report, done);
-  if (plan.runs(Stage::Excise) && loop.unstable.empty()) {
+  if (plan.runs(Stage::Excise) && loop.unstable.empty() && report.completeness.complete) {
     exciseRegion(sc, *sim, report, loop);
     done.mark(Stage::Excise);
   }
@@ -682,7 +731,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
 
   RunResult result;
   result.report = std::move(report);
-  result.exitCode = loop.unstable.empty() ? 0 : 3;
+  result.exitCode = !loop.unstable.empty() ? 3 : report.completeness.complete ? 0 : 128 + report.completeness.stopSignal;
   return result;
 }
 

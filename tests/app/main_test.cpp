@@ -1,6 +1,9 @@
 // The incise command line end to end: bad input is refused with exit code 2, a message that
 // names the file or field, and nothing left behind; output directories are never half
 // written; the built-in default scenario validates and runs.
+#include <signal.h>
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -404,4 +407,113 @@ TEST(DefaultScenario, RunsWithoutAScenarioArgument) {
   EXPECT_TRUE(fs::is_regular_file(dir / "out" / "report.html"));
   EXPECT_FALSE(fs::exists(dir / "out" / "frames"));
   expectOnly(dir, {"out"});
+}
+
+namespace {
+
+/// A slab scene with physics that runs for many seconds unless stopped.
+std::string longScenario() {
+  std::string s = kSmallScenario;
+  const std::string steps = "  steps: 2\n";
+  s.replace(s.find(steps), steps.size(), "  steps: 5000000\n  physics: {cluster_radius_mm: 4}\n");
+  return s;
+}
+
+/// Starts incise with @p args in the background (CI set, output to files in @p dir).
+pid_t startIncise(const std::vector<std::string>& args, const fs::path& dir) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::setenv("CI", "1", 1);
+    const std::string out = (dir / "bg.stdout").string(), err = (dir / "bg.stderr").string();
+    std::freopen(out.c_str(), "w", stdout);
+    std::freopen(err.c_str(), "w", stderr);
+    std::vector<char*> argv{const_cast<char*>(INCISE_BIN)};
+    for (const std::string& a : args)
+      argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(INCISE_BIN, argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+/// Waits until @p path exists (at most 60 s).
+bool waitFor(const fs::path& path) {
+  for (int i = 0; i < 6000; ++i) {
+    if (fs::exists(path))
+      return true;
+    ::usleep(10000);
+  }
+  return false;
+}
+
+/// The staging folder of run @p pid for destination @p out.
+fs::path stagingOf(const fs::path& out, pid_t pid) {
+  return fs::path(out.string() + ".partial-" + std::to_string(pid));
+}
+
+int waitExit(pid_t pid) {
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+} // namespace
+
+TEST(RunCommand, SigintFinishesTheStepAndPublishesAnIncompleteReport) {
+  for (const int sig : {SIGINT, SIGTERM}) {
+    const fs::path dir = testDir();
+    writeText(dir / "s.yaml", longScenario());
+    const fs::path out = dir / "out";
+    const pid_t pid = startIncise({"run", (dir / "s.yaml").string(), "--out", out.string()}, dir);
+    ASSERT_TRUE(waitFor(stagingOf(out, pid))) << "the run did not start";
+    ::usleep(300000); // some steps
+    ::kill(pid, sig);
+    EXPECT_EQ(waitExit(pid), 128 + sig) << readText(dir / "bg.stderr");
+    ASSERT_TRUE(fs::is_regular_file(out / "report.json")) << readText(dir / "bg.stderr");
+    const nlohmann::json r = readJson(out / "report.json");
+    EXPECT_FALSE(r["complete"].get<bool>());
+    EXPECT_EQ(r["stopped_by"], sig == SIGINT ? "SIGINT" : "SIGTERM");
+    EXPECT_LT(r["steps_done"].get<int>(), 5000000);
+    EXPECT_EQ(r["steps_done"].get<std::size_t>(), r["timing"]["step_ms"].size());
+    EXPECT_TRUE(fs::is_regular_file(out / "meshes" / "surface_final.vtp"));
+    EXPECT_FALSE(fs::exists(stagingOf(out, pid)));
+    EXPECT_FALSE(fs::exists(out.string() + ".lock"));
+  }
+}
+
+TEST(RunCommand, ASecondRunIntoTheSameOutputIsRefusedWhileTheFirstRuns) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", longScenario());
+  writeText(dir / "short.yaml", kSmallScenario);
+  const fs::path out = dir / "out";
+  const pid_t pid = startIncise({"run", (dir / "s.yaml").string(), "--out", out.string()}, dir);
+  ASSERT_TRUE(waitFor(stagingOf(out, pid)));
+  const auto second = runIncise("run " + shellQuote((dir / "short.yaml").string()) + " --force --out " +
+                                    shellQuote(out.string()),
+                                dir);
+  expectRefused(second);
+  EXPECT_CONTAINS(second.err, "another incise run");
+  ::kill(pid, SIGTERM);
+  EXPECT_EQ(waitExit(pid), 143);
+  EXPECT_TRUE(fs::is_regular_file(out / "report.json"));
+}
+
+TEST(RunCommand, AStagingFolderLeftByAKilledRunIsRemovedByTheNextRun) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", longScenario());
+  writeText(dir / "short.yaml", kSmallScenario);
+  const fs::path out = dir / "out";
+  const pid_t pid = startIncise({"run", (dir / "s.yaml").string(), "--out", out.string()}, dir);
+  ASSERT_TRUE(waitFor(stagingOf(out, pid)));
+  ::kill(pid, SIGKILL);
+  waitExit(pid);
+  ASSERT_TRUE(fs::exists(stagingOf(out, pid))); // what a crash leaves
+  writeText(dir / "out.partial-notanumber" / "keep.txt", "not incise's");
+  const auto next = runIncise("run " + shellQuote((dir / "short.yaml").string()) + " --out " +
+                                  shellQuote(out.string()),
+                              dir);
+  ASSERT_EQ(next.exitCode, 0) << next.err;
+  EXPECT_FALSE(fs::exists(stagingOf(out, pid)));
+  EXPECT_TRUE(fs::exists(dir / "out.partial-notanumber" / "keep.txt"));
 }

@@ -111,8 +111,17 @@ struct StepTimeStats {
 };
 StepTimeStats stepTimeStats(const TimingSection& timing);
 
+/// Whether the run did every step it planned.
+struct Completeness {
+  bool complete = true;        ///< false when a signal stopped the run early
+  std::size_t stepsDone = 0;   ///< steps simulated
+  std::size_t stepsPlanned = 0;
+  int stopSignal = 0;          ///< SIGINT (2) or SIGTERM (15) when stopped early
+};
+
 struct RunReport {
   ScenarioSection scenario;
+  Completeness completeness;
   VolumeSection volume;
   std::optional<double> score;       ///< 0..100 with a target
   CutSection cut;
