@@ -55,6 +55,7 @@ function(incise_warnings target)
   target_compile_options(${target} PRIVATE ${INCISE_WARNINGS})
 endfunction()
 
+add_subdirectory(base)
 add_subdirectory(engine)
 add_subdirectory(volumes)
 add_subdirectory(render)

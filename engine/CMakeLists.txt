@@ -1,8 +1,3 @@
-# incise_base: header-only error types and file helpers that every module may use.
-add_library(incise_base INTERFACE)
-target_include_directories(incise_base INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(incise_base INTERFACE nlohmann_json::nlohmann_json)
-
 # incise_engine: topology (G-map), mesher, body, solver, cutter, collision.
 # CGAL's headers are included only by the sources named *_gmap*.cpp and gmap.cpp.
 file(GLOB INCISE_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)

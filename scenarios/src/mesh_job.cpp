@@ -10,6 +10,8 @@
 
 #include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
+#include "incise/base/format.h"
+#include "incise/base/stopwatch.h"
 #include "incise/engine/mesh_io.h"
 #include "incise/engine/tissue_map.h"
 #include "incise/volumes/volume.h"
@@ -18,20 +20,11 @@ namespace incise::scenarios {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 
 /// Bytes the allocator holds for the program (heap and mmapped blocks).
 std::size_t heapBytes() {
   const struct mallinfo2 mi = mallinfo2();
   return mi.uordblks + mi.hblkhd;
-}
-
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
 }
 
 } // namespace

@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "incise/base/error.h"
+#include "incise/base/format.h"
 #include "scenario_tree.h"
 
 namespace incise::scenarios {
@@ -26,12 +27,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kPi = 3.14159265358979323846;
-
-std::string fmt(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
 
 std::string join(const std::string& path, const std::string& key) {
   return path.empty() ? key : path + "." + key;

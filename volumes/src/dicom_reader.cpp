@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "incise/base/error.h"
+#include "incise/base/format.h"
 #include "raw_volume.h"
 
 #ifdef INCISE_WITH_GDCM
@@ -190,12 +191,9 @@ std::string decodeSlice(const std::string& path, std::size_t expected, float* ou
   return type;
 }
 
-std::string fmt(double v) {
-  std::ostringstream s;
-  s.precision(4);
-  s << v;
-  return s.str();
-}
+/// A spacing or slice position (mm) as error messages and warnings quote it: four significant
+/// digits, enough to tell slices apart and short enough to read.
+std::string fmtMm(double v) { return fmt(v, 4); }
 
 } // namespace
 
@@ -301,8 +299,8 @@ Volume readDicom(const std::string& pathAndQuery, const ReadOptions& options) {
   }
   for (int a = 0; a < 2; ++a)
     if (!std::isfinite(first.pixelSpacing[a]) || first.pixelSpacing[a] <= 0)
-      throw InputError(first.path + ": PixelSpacing is " + fmt(first.pixelSpacing[0]) + "\\" +
-                       fmt(first.pixelSpacing[1]) + "; it must be positive (mm)");
+      throw InputError(first.path + ": PixelSpacing is " + fmtMm(first.pixelSpacing[0]) + "\\" +
+                       fmtMm(first.pixelSpacing[1]) + "; it must be positive (mm)");
 
   // Slice spacing: a jump means a missing file, small variations only a warning.
   if (s.size() > 2) {
@@ -315,20 +313,20 @@ Volume readDicom(const std::string& pathAndQuery, const ReadOptions& options) {
       if (steps[i] < 1e-3)
         throw InputError(path + ": " + fs::path(s[i].path).filename().string() + " and " +
                          fs::path(s[i + 1].path).filename().string() +
-                         " lie at the same position (" + fmt(s[i].position) +
+                         " lie at the same position (" + fmtMm(s[i].position) +
                          " mm); the folder holds a duplicate slice or two stacks");
       if (steps[i] > 1.5 * median)
-        throw InputError(path + ": gap of " + fmt(steps[i]) + " mm between " +
-                         fs::path(s[i].path).filename().string() + " (" + fmt(s[i].position) +
+        throw InputError(path + ": gap of " + fmtMm(steps[i]) + " mm between " +
+                         fs::path(s[i].path).filename().string() + " (" + fmtMm(s[i].position) +
                          " mm) and " + fs::path(s[i + 1].path).filename().string() + " (" +
-                         fmt(s[i + 1].position) + " mm) where the other slices are " +
-                         fmt(median) + " mm apart; a slice is missing, add it to the folder");
+                         fmtMm(s[i + 1].position) + " mm) where the other slices are " +
+                         fmtMm(median) + " mm apart; a slice is missing, add it to the folder");
     }
     double worst = 0;
     for (double d : steps) worst = std::max(worst, std::fabs(d - median));
     if (worst > 0.01 * median && worst > 1e-3)
       info.warnings.push_back("slice spacing is uneven (steps differ from the median " +
-                              fmt(median) + " mm by up to " + fmt(worst) +
+                              fmtMm(median) + " mm by up to " + fmtMm(worst) +
                               " mm); the mean step is used");
   }
 
