@@ -6,6 +6,7 @@
 
 #include "incise/base/error.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 #include "volume_test_files.h"
 
 using namespace incise::volumes;
@@ -31,9 +32,9 @@ TEST(DicomReader, CtSmallIsOneSliceInHounsfieldUnits) {
   EXPECT_NEAR(v.info.origin[0], 158.135803, 1e-4);
   EXPECT_NEAR(v.info.origin[1], 179.035797, 1e-4);
   EXPECT_NEAR(v.info.origin[2], -75.699997, 1e-4);
-  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(10, 0, 0));
+  const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(10, 0, 0));
   EXPECT_NEAR(w[0], 158.135803 - 10 * 0.661468, 1e-3); // row direction +x in LPS
-  EXPECT_GT(v.grid->activeVoxelCount(), 1000u);
+  EXPECT_GT(gridOf(v)->activeVoxelCount(), 1000u);
 }
 
 TEST(DicomReader, EveryTransferSyntaxDecodesToTheSameVoxels) {
@@ -42,7 +43,7 @@ TEST(DicomReader, EveryTransferSyntaxDecodesToTheSameVoxels) {
   Volume a = readVolume(ref);
   EXPECT_EQ(a.info.modality, "MR");
   EXPECT_EQ(a.info.units, "raw");
-  auto accA = a.grid->getConstAccessor();
+  auto accA = gridOf(a)->getConstAccessor();
   for (const char* name : {"MR_small_bigendian.dcm", "MR_small_expb.dcm", "MR_small_implicit.dcm",
                            "MR_small_RLE.dcm", "MR_small_jp2klossless.dcm",
                            "MR_small_jpeg_ls_lossless.dcm", "MR_small_padded.dcm"}) {
@@ -50,7 +51,7 @@ TEST(DicomReader, EveryTransferSyntaxDecodesToTheSameVoxels) {
     if (!fs::exists(p)) continue;
     Volume b = readVolume(p);
     ASSERT_EQ(b.info.dims, a.info.dims) << name;
-    auto accB = b.grid->getConstAccessor();
+    auto accB = gridOf(b)->getConstAccessor();
     int diffs = 0;
     for (int j = 0; j < a.info.dims[1]; ++j)
       for (int i = 0; i < a.info.dims[0]; ++i)

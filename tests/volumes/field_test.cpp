@@ -4,6 +4,7 @@
 #include "incise/base/error.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/phantom.h"
+#include "volume_grid.h"
 
 using namespace incise::volumes;
 
@@ -12,7 +13,7 @@ TEST(Field, VoxelLatticeKeepsTheTransformAndAddsABorder) {
   SampledField f = sampleField(v, {});
   for (int a = 0; a < 3; ++a) EXPECT_EQ(f.dims[a], v.info.dims[a] + 2);
   EXPECT_EQ(f.outsideValue, v.info.background);
-  auto acc = v.grid->getConstAccessor();
+  auto acc = gridOf(v)->getConstAccessor();
   for (int z = 0; z < f.dims[2]; ++z)
     for (int y = 0; y < f.dims[1]; ++y)
       for (int x = 0; x < f.dims[0]; ++x) {

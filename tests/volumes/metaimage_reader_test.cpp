@@ -3,6 +3,7 @@
 
 #include "incise/base/error.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 #include "volume_test_files.h"
 
 using namespace incise::volumes;
@@ -29,12 +30,12 @@ Bytes cat(const std::string& text, const Bytes& data) {
 }
 
 void expectVolume(const Volume& v) {
-  auto acc = v.grid->getConstAccessor();
+  auto acc = gridOf(v)->getConstAccessor();
   for (int n = 0; n < 12; ++n)
     EXPECT_EQ(acc.getValue({n % 3, (n / 3) % 2, n / 6}), float(1000 + n * 11));
   // LPS: axis i = (0,1,0)*0.5, axis j = (-1,0,0)*2, axis k = (0,0,1)*3, origin (10,20,30);
   // RAS negates x and y.
-  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(2, 1, 1));
+  const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(2, 1, 1));
   EXPECT_NEAR(w[0], -(10 - 2.0), 1e-9);
   EXPECT_NEAR(w[1], -(20 + 1.0), 1e-9);
   EXPECT_NEAR(w[2], 30 + 3.0, 1e-9);

@@ -6,6 +6,7 @@
 
 #include "incise/base/error.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 #include "volume_test_files.h"
 
 using namespace incise::volumes;
@@ -26,7 +27,7 @@ Bytes int16Volume(NiftiHeader h) {
 }
 
 void expectVoxels(const Volume& v) {
-  auto acc = v.grid->getConstAccessor();
+  auto acc = gridOf(v)->getConstAccessor();
   for (int k = 0; k < 2; ++k)
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 4; ++i)
@@ -40,7 +41,7 @@ void expectWorld(const Volume& v, const std::array<double, 12>& m) {
   for (int k = 0; k < 2; ++k)
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 4; ++i) {
-        const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(i, j, k));
+        const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(i, j, k));
         for (int r = 0; r < 3; ++r) {
           const double want = m[r * 4] * i + m[r * 4 + 1] * j + m[r * 4 + 2] * k + m[r * 4 + 3];
           EXPECT_NEAR(w[r], want, 1e-4);
@@ -118,7 +119,8 @@ TEST(NiftiReader, ScaleSlopeAndInterceptAreApplied) {
   const std::string p = tmpPath("slope.nii");
   writeFile(p, int16Volume(h));
   Volume v = readVolume(p);
-  EXPECT_EQ(v.grid->getConstAccessor().getValue({3, 2, 1}), float(2 * (100 + 20 + 3 - 50) - 1000));
+  EXPECT_EQ(gridOf(v)->getConstAccessor().getValue({3, 2, 1}),
+            float(2 * (100 + 20 + 3 - 50) - 1000));
 }
 
 TEST(NiftiReader, EveryDatatypeInBothByteOrders) {
@@ -147,7 +149,7 @@ TEST(NiftiReader, EveryDatatypeInBothByteOrders) {
       const std::string p = tmpPath("type_" + std::to_string(t.code) + (be ? "_be" : "_le") + ".nii");
       writeFile(p, b);
       Volume vol = readVolume(p);
-      auto acc = vol.grid->getConstAccessor();
+      auto acc = gridOf(vol)->getConstAccessor();
       for (int n = 0; n < 12; ++n) {
         const int v = n * 7 + 1;
         double want = 0;
@@ -175,7 +177,7 @@ TEST(NiftiReader, FourDimensionalTakesTheFirstVolumeAndWarns) {
   writeFile(p, b);
   Volume v = readVolume(p);
   EXPECT_EQ(v.info.dims, (std::array<int, 3>{2, 2, 1}));
-  EXPECT_EQ(v.grid->getConstAccessor().getValue({1, 1, 0}), 3.0f);
+  EXPECT_EQ(gridOf(v)->getConstAccessor().getValue({1, 1, 0}), 3.0f);
   ASSERT_FALSE(v.info.warnings.empty());
   EXPECT_NE(v.info.warnings[0].find("first"), std::string::npos);
 }
@@ -247,7 +249,7 @@ TEST(NiftiReader, NonFiniteVoxelsAreCountedAndBecomeBackground) {
   Volume v = readVolume(p);
   EXPECT_EQ(v.info.nonFiniteVoxels, 2);
   EXPECT_EQ(v.info.background, 1.0f);
-  auto acc = v.grid->getConstAccessor();
+  auto acc = gridOf(v)->getConstAccessor();
   EXPECT_EQ(acc.getValue({1, 0, 0}), 1.0f);
   EXPECT_FALSE(acc.isValueOn({1, 0, 0}));
   EXPECT_EQ(acc.getValue({0, 1, 0}), 5.0f);

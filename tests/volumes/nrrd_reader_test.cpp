@@ -3,6 +3,7 @@
 
 #include "incise/base/error.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 #include "volume_test_files.h"
 
 using namespace incise::volumes;
@@ -32,10 +33,10 @@ Bytes cat(const std::string& text, const Bytes& data) {
 std::array<double, 3> fileWorld() { return {1 + 2 * 2.0, 2 + 1.5 + 0.5, 3 + 3.0}; }
 
 void expectVolume(const Volume& v, std::array<double, 3> sign) {
-  auto acc = v.grid->getConstAccessor();
+  auto acc = gridOf(v)->getConstAccessor();
   for (int n = 0; n < 12; ++n)
     EXPECT_EQ(acc.getValue({n % 2, (n / 2) % 3, n / 6}), float(-5000 + 37 * n));
-  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(1, 2, 1));
+  const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(1, 2, 1));
   const auto f = fileWorld();
   for (int a = 0; a < 3; ++a) EXPECT_NEAR(w[a], sign[a] * f[a], 1e-9) << a;
   EXPECT_EQ(v.info.format, "nrrd");
@@ -83,14 +84,15 @@ TEST(NrrdReader, SpacingsWithoutSpaceDirections) {
   writeFile(p, cat("NRRD0004\ntype: int32\ndimension: 3\nsizes: 2 3 2\nspacings: 0.5 0.25 4\n"
                    "endian: little\nencoding: raw\n\n", voxels(false)));
   Volume v = readVolume(p);
-  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(1, 2, 1));
+  const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(1, 2, 1));
   EXPECT_NEAR(w[0], 0.5, 1e-12);
   EXPECT_NEAR(w[1], 0.5, 1e-12);
   EXPECT_NEAR(w[2], 4, 1e-12);
   // 3D-left-handed mirrors y.
   writeFile(p, cat("NRRD0004\ntype: int32\ndimension: 3\nsizes: 2 3 2\nspacings: 0.5 0.25 4\n"
                    "space: 3D-left-handed\nendian: little\nencoding: raw\n\n", voxels(false)));
-  EXPECT_NEAR(readVolume(p).grid->transform().indexToWorld(openvdb::Vec3d(1, 2, 1))[1], -0.5, 1e-12);
+  EXPECT_NEAR(gridOf(readVolume(p))->transform().indexToWorld(openvdb::Vec3d(1, 2, 1))[1], -0.5,
+              1e-12);
 }
 
 TEST(NrrdReader, BadFilesAreInputErrors) {

@@ -7,13 +7,14 @@
 #include "incise/base/error.h"
 #include "incise/volumes/phantom.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 
 using namespace incise::volumes;
 
 namespace {
 float at(const Volume& v, double x, double y, double z) {
-  return openvdb::tools::BoxSampler::sample(v.grid->tree(),
-                                            v.grid->transform().worldToIndex(openvdb::Vec3d(x, y, z)));
+  return openvdb::tools::BoxSampler::sample(
+      gridOf(v)->tree(), gridOf(v)->transform().worldToIndex(openvdb::Vec3d(x, y, z)));
 }
 } // namespace
 
@@ -35,7 +36,8 @@ TEST(Phantom, SkinPadNoiseIsDeterministicAndScannerLike) {
   Volume a = makePhantom("phantom:skin-pad?spacing=1");
   Volume b = makePhantom("phantom:skin-pad?spacing=1");
   Volume c = makePhantom("phantom:skin-pad?spacing=1&seed=2");
-  auto accA = a.grid->getConstAccessor(), accB = b.grid->getConstAccessor(), accC = c.grid->getConstAccessor();
+  auto accA = gridOf(a)->getConstAccessor(), accB = gridOf(b)->getConstAccessor(),
+       accC = gridOf(c)->getConstAccessor();
   double sum = 0, sum2 = 0;
   int n = 0, differ = 0;
   for (int k = 0; k < a.info.dims[2]; ++k)
@@ -44,7 +46,7 @@ TEST(Phantom, SkinPadNoiseIsDeterministicAndScannerLike) {
         const openvdb::Coord ijk(i, j, k);
         ASSERT_EQ(accA.getValue(ijk), accB.getValue(ijk));
         differ += accA.getValue(ijk) != accC.getValue(ijk);
-        const openvdb::Vec3d w = a.grid->transform().indexToWorld(ijk);
+        const openvdb::Vec3d w = gridOf(a)->transform().indexToWorld(ijk);
         if (w[2] > 2) { // air: the noise alone
           const double d = accA.getValue(ijk) + 1000.0;
           sum += d;

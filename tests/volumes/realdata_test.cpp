@@ -8,6 +8,7 @@
 #include "incise/base/error.h"
 #include "incise/volumes/inspect.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 #include "volume_test_files.h"
 
 using namespace incise::volumes;
@@ -31,7 +32,7 @@ TEST(RealData, Ch2Template) {
   Volume v = readVolume(p);
   EXPECT_EQ(v.info.dims, (std::array<int, 3>{181, 217, 181}));
   EXPECT_NEAR(v.info.spacing[0], 1, 1e-6);
-  EXPECT_GT(v.grid->activeVoxelCount(), 1000000u);
+  EXPECT_GT(gridOf(v)->activeVoxelCount(), 1000000u);
 }
 
 TEST(RealData, BigEndianNifti) {
@@ -41,7 +42,7 @@ TEST(RealData, BigEndianNifti) {
   EXPECT_EQ(v.info.dims, (std::array<int, 3>{33, 41, 25}));
   EXPECT_NEAR(v.info.spacing[2], 2, 1e-5);
   EXPECT_EQ(v.info.dataType, "int16");
-  EXPECT_GT(v.grid->activeVoxelCount(), 1000u);
+  EXPECT_GT(gridOf(v)->activeVoxelCount(), 1000u);
 }
 
 TEST(RealData, MetaImageWithDetachedRaw) {
@@ -79,7 +80,7 @@ TEST(RealData, NrrdGzipLps) {
   EXPECT_NEAR(v.info.origin[0], 99.609375, 1e-4);
   EXPECT_NEAR(v.info.origin[1], -99.609375, 1e-4);
   EXPECT_NEAR(v.info.origin[2], -78, 1e-4);
-  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(10, 20, 2));
+  const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(10, 20, 2));
   EXPECT_NEAR(w[0], 99.609375 - 10 * 0.78125, 1e-4);
   EXPECT_NEAR(w[1], -99.609375 + 20 * 0.78125, 1e-4);
   EXPECT_NEAR(w[2], -78 + 2 * 6.5, 1e-4);

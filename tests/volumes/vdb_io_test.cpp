@@ -4,6 +4,7 @@
 #include "incise/base/error.h"
 #include "incise/volumes/phantom.h"
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 #include "volume_test_files.h"
 
 using namespace incise::volumes;
@@ -28,12 +29,12 @@ TEST(VdbIo, RoundTripRestoresVoxelsAndInfo) {
   EXPECT_EQ(b.info.background, a.info.background);
   EXPECT_EQ(b.info.nonFiniteVoxels, 3);
   EXPECT_EQ(b.info.warnings, a.info.warnings);
-  EXPECT_EQ(b.grid->activeVoxelCount(), a.grid->activeVoxelCount());
-  auto accA = a.grid->getConstAccessor();
-  auto accB = b.grid->getConstAccessor();
-  for (auto it = a.grid->cbeginValueOn(); it; ++it) EXPECT_EQ(accB.getValue(it.getCoord()), *it);
-  const openvdb::Vec3d wa = a.grid->transform().indexToWorld(openvdb::Vec3d(1, 2, 3));
-  const openvdb::Vec3d wb = b.grid->transform().indexToWorld(openvdb::Vec3d(1, 2, 3));
+  EXPECT_EQ(gridOf(b)->activeVoxelCount(), gridOf(a)->activeVoxelCount());
+  auto accA = gridOf(a)->getConstAccessor();
+  auto accB = gridOf(b)->getConstAccessor();
+  for (auto it = gridOf(a)->cbeginValueOn(); it; ++it) EXPECT_EQ(accB.getValue(it.getCoord()), *it);
+  const openvdb::Vec3d wa = gridOf(a)->transform().indexToWorld(openvdb::Vec3d(1, 2, 3));
+  const openvdb::Vec3d wb = gridOf(b)->transform().indexToWorld(openvdb::Vec3d(1, 2, 3));
   EXPECT_NEAR((wa - wb).length(), 0, 1e-12);
   (void)accA;
 }
@@ -48,8 +49,8 @@ TEST(VdbIo, ForeignGridIsShiftedToStartAtIndexZero) {
   openvdb::io::File(p).write({g});
   Volume v = readVolume(p);
   EXPECT_EQ(v.info.dims, (std::array<int, 3>{2, 3, 1}));
-  EXPECT_EQ(v.grid->getConstAccessor().getValue({1, 2, 0}), 4.0f);
-  const openvdb::Vec3d w = v.grid->transform().indexToWorld(openvdb::Vec3d(1, 2, 0));
+  EXPECT_EQ(gridOf(v)->getConstAccessor().getValue({1, 2, 0}), 4.0f);
+  const openvdb::Vec3d w = gridOf(v)->transform().indexToWorld(openvdb::Vec3d(1, 2, 0));
   EXPECT_NEAR(w[0], 12, 1e-12);
   EXPECT_NEAR(w[1], 16, 1e-12);
   EXPECT_NEAR(w[2], 14, 1e-12);

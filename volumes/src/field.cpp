@@ -8,6 +8,7 @@
 
 #include "incise/base/error.h"
 #include "incise/volumes/field.h"
+#include "volume_grid.h"
 
 namespace incise::volumes {
 
@@ -38,7 +39,7 @@ WorldBox worldBounds(const Volume& volume) {
 }
 
 SampledField sampleField(const Volume& volume, const FieldOptions& options) {
-  if (!volume.grid) throw InputError(volume.info.source + ": the volume has no grid");
+  if (!gridOf(volume)) throw InputError(volume.info.source + ": the volume has no grid");
   if (options.tissues.size() > 255)
     throw InputError("at most 255 tissue ranges are supported (got " +
                      std::to_string(options.tissues.size()) + ")");
@@ -76,7 +77,7 @@ SampledField sampleField(const Volume& volume, const FieldOptions& options) {
         const openvdb::Vec3d w((corner & 1) ? box.max[0] : box.min[0],
                                (corner & 2) ? box.max[1] : box.min[1],
                                (corner & 4) ? box.max[2] : box.min[2]);
-        const openvdb::Vec3d ijk = volume.grid->transform().worldToIndex(w);
+        const openvdb::Vec3d ijk = gridOf(volume)->transform().worldToIndex(w);
         for (int a = 0; a < 3; ++a) {
           imin[a] = std::min(imin[a], ijk[a]);
           imax[a] = std::max(imax[a], ijk[a]);
@@ -120,7 +121,7 @@ SampledField sampleField(const Volume& volume, const FieldOptions& options) {
   const int nx = field.dims[0], ny = field.dims[1], nz = field.dims[2];
   const bool voxelMode = !options.spacingMm;
   const auto& T = field.indexToWorld;
-  const openvdb::FloatGrid& grid = *volume.grid;
+  const openvdb::FloatGrid& grid = *gridOf(volume);
   // Each sample is written by exactly one task and depends only on its position, so the
   // result is the same for any thread count.
   tbb::parallel_for(tbb::blocked_range<int>(1, nz - 1), [&](const tbb::blocked_range<int>& range) {

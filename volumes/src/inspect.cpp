@@ -40,8 +40,8 @@ struct SortedValues {
 
 SortedValues sortedValues(const Volume& volume) {
   SortedValues s;
-  s.background = volume.grid->background();
-  for (auto it = volume.grid->cbeginValueOn(); it; ++it) {
+  s.background = gridOf(volume)->background();
+  for (auto it = gridOf(volume)->cbeginValueOn(); it; ++it) {
     const std::size_t n = it.isVoxelValue() ? 1 : std::size_t(it.getVoxelCount());
     s.active.insert(s.active.end(), n, *it);
   }
@@ -133,7 +133,7 @@ nlohmann::json inspectJson(const Volume& volume, const VolumeStats& stats) {
   j["background"] = i.background;
   j["non_finite_voxels"] = i.nonFiniteVoxels;
   j["warnings"] = i.warnings;
-  j["active_voxels"] = volume.grid ? volume.grid->activeVoxelCount() : 0;
+  j["active_voxels"] = gridOf(volume) ? gridOf(volume)->activeVoxelCount() : 0;
   const WorldBox b = worldBounds(volume);
   j["world_bounds_mm"] = {{"min", b.min}, {"max", b.max}};
   nlohmann::json s;
@@ -178,7 +178,7 @@ std::string inspectText(const Volume& volume, const VolumeStats& stats) {
     << "modality:          " << (i.modality.empty() ? "(not stated)" : i.modality) << "\n"
     << "background:        " << i.background << "\n"
     << "non-finite voxels: " << i.nonFiniteVoxels << "\n"
-    << "active voxels:     " << (volume.grid ? volume.grid->activeVoxelCount() : 0) << "\n";
+    << "active voxels:     " << (gridOf(volume) ? gridOf(volume)->activeVoxelCount() : 0) << "\n";
   const WorldBox b = worldBounds(volume);
   o << "world bounds (mm): " << vec(b.min) << " .. " << vec(b.max) << "\n"
     << "min / mean / max:  " << stats.minValue << " / " << stats.mean << " / " << stats.maxValue << "\n"

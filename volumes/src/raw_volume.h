@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "incise/volumes/volume.h"
+#include "volume_grid.h"
 
 namespace incise::volumes::detail {
 

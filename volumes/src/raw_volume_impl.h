@@ -64,7 +64,7 @@ Volume buildVolumeFromFunction(VolumeInfo info, const std::array<double, 16>& in
         if (f != background) acc.setValue(openvdb::Coord(i, j, k), f);
       }
   Volume out;
-  out.grid = grid;
+  setGrid(out, grid);
   out.info = std::move(info);
   return out;
 }

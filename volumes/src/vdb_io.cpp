@@ -44,9 +44,9 @@ VolumeInfo infoFromJson(const nlohmann::json& j) {
 
 void writeVdb(const Volume& volume, const std::string& path) {
   openvdb::initialize();
-  if (!volume.grid) throw InputError(path + ": cannot write an empty volume");
+  if (!gridOf(volume)) throw InputError(path + ": cannot write an empty volume");
   // A shallow copy shares the tree; only the metadata differs.
-  openvdb::GridBase::Ptr grid = volume.grid->copyGrid();
+  openvdb::GridBase::Ptr grid = gridOf(volume)->copyGrid();
   grid->insertMeta(kInfoKey, openvdb::StringMetadata(infoToJson(volume.info).dump()));
   std::string tmp = path + ".tmp-" + std::to_string(::getpid());
   try {
@@ -97,7 +97,7 @@ Volume readVdb(const std::string& path, const ReadOptions& options) {
                        "' metadata is corrupt (" + e.what() + ")");
     }
     grid->removeMeta(kInfoKey);
-    out.grid = grid;
+    setGrid(out, grid);
     return out;
   }
   // A VDB from elsewhere: index space starts at the active bounding box's corner.

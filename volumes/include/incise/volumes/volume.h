@@ -12,7 +12,8 @@
 //     negating x and y. NRRD "left-anterior-superior" negates x; "3D-left-handed" negates y
 //     (a mirror); "right-anterior-superior", "scanner-xyz" and "3D-right-handed" are kept.
 // The grid's transform is an AffineMap of the full 4x4 matrix (shear such as a gantry tilt
-// is kept), so grid->transform().indexToWorld(ijk) == VolumeInfo::indexToWorld * ijk.
+// is kept), so grid->transform().indexToWorld(ijk) == VolumeInfo::indexToWorld * ijk
+// (the grid itself is reached through volumes/src/volume_grid.h, inside volumes/ only).
 //
 // Background: the smallest finite value in the volume (air for CT, usually 0 for MR); only
 // voxels that differ from it are active. NaN/Inf voxels are counted in nonFiniteVoxels, set
@@ -21,12 +22,15 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
-#include <openvdb/openvdb.h>
-
 namespace incise::volumes {
+
+/// The voxels of a Volume: an openvdb::FloatGrid, defined in volumes/src/volume_grid.h so
+/// that no public header of volumes/ includes OpenVDB.
+struct VolumeGrid;
 
 /// What a reader learnt from the file, beside the voxels.
 struct VolumeInfo {
@@ -45,10 +49,15 @@ struct VolumeInfo {
   std::vector<std::string> warnings;        ///< things the user should know (uneven slices, ...)
 };
 
-/// A loaded volume. Only voxels that differ from the background are active in the grid.
+/// A loaded volume. Only voxels that differ from the background are active in its grid.
+/// The grid is opaque outside volumes/: pass the volume to the functions of volumes/ (the
+/// grid is never null after a successful read). Copies share the grid.
 struct Volume {
-  openvdb::FloatGrid::Ptr grid; ///< never null after a successful read
   VolumeInfo info;
+
+private:
+  friend struct VolumeGrid;
+  std::shared_ptr<const VolumeGrid> grid_; ///< null until a reader gives the volume its voxels
 };
 
 /// Limits a reader checks before it allocates.
