@@ -20,6 +20,44 @@ double SampledField::cellSize() const {
   return sum / 3.0;
 }
 
+float sampleAt(const SampledField& field, const std::array<double, 3>& world) {
+  const auto& T = field.indexToWorld;
+  const auto& d = field.dims;
+  if (d[0] < 2 || d[1] < 2 || d[2] < 2 || field.values.size() < std::size_t(d[0]) * d[1] * d[2])
+    return field.outsideValue;
+  // Lattice coordinates: the inverse of the 3x3 part (adjugate over determinant) applied to
+  // world - translation.
+  const double a = T[0], b = T[1], c = T[2], e = T[4], f = T[5], g = T[6], h = T[8], i = T[9],
+               k = T[10];
+  const double det = a * (f * k - g * i) - b * (e * k - g * h) + c * (e * i - f * h);
+  if (!(std::fabs(det) > 0)) return field.outsideValue;
+  const double wx = world[0] - T[3], wy = world[1] - T[7], wz = world[2] - T[11];
+  const std::array<double, 3> p{
+      ((f * k - g * i) * wx + (c * i - b * k) * wy + (b * g - c * f) * wz) / det,
+      ((g * h - e * k) * wx + (a * k - c * h) * wy + (c * e - a * g) * wz) / det,
+      ((e * i - f * h) * wx + (b * h - a * i) * wy + (a * f - b * e) * wz) / det};
+  // The cell [x0, x0 + 1] x ... must lie wholly in the lattice; compared in double so that a
+  // point far away (or NaN) never reaches an int conversion.
+  std::array<int, 3> p0;
+  std::array<double, 3> t;
+  for (int axis = 0; axis < 3; ++axis) {
+    if (!(p[axis] >= 0 && p[axis] < d[axis] - 1)) return field.outsideValue;
+    p0[axis] = int(std::floor(p[axis]));
+    t[axis] = p[axis] - p0[axis];
+  }
+  auto v = [&](int dx, int dy, int dz) {
+    return double(field.values[std::size_t(p0[0] + dx) +
+                               std::size_t(d[0]) * (std::size_t(p0[1] + dy) +
+                                                    std::size_t(d[1]) * std::size_t(p0[2] + dz))]);
+  };
+  const double c00 = v(0, 0, 0) * (1 - t[0]) + v(1, 0, 0) * t[0];
+  const double c10 = v(0, 1, 0) * (1 - t[0]) + v(1, 1, 0) * t[0];
+  const double c01 = v(0, 0, 1) * (1 - t[0]) + v(1, 0, 1) * t[0];
+  const double c11 = v(0, 1, 1) * (1 - t[0]) + v(1, 1, 1) * t[0];
+  return float((c00 * (1 - t[1]) + c10 * t[1]) * (1 - t[2]) +
+               (c01 * (1 - t[1]) + c11 * t[1]) * t[2]);
+}
+
 WorldBox worldBounds(const Volume& volume) {
   const auto& m = volume.info.indexToWorld;
   const auto& d = volume.info.dims;

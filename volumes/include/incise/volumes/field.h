@@ -51,6 +51,15 @@ struct FieldOptions {
 /// Throws InputError for an empty ROI, a non-positive spacing or a field over maxSamples.
 SampledField sampleField(const Volume& volume, const FieldOptions& options);
 
+/// The field at a world point, trilinear between the eight samples of the lattice cell that
+/// holds it. A point whose cell is not wholly inside the lattice (lattice coordinate below 0
+/// or at least dims - 1 on some axis), a non-finite point or a degenerate field gives
+/// field.outsideValue.
+/// @param[in] field the lattice; values laid out as SampledField describes
+/// @param[in] world the point, world mm
+/// @return the interpolated value, volume units
+float sampleAt(const SampledField& field, const std::array<double, 3>& world);
+
 /// The world-space bounding box of the volume's voxel centres.
 WorldBox worldBounds(const Volume& volume);
 
