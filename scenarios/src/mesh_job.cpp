@@ -14,6 +14,7 @@
 #include "incise/base/stopwatch.h"
 #include "incise/engine/mesh_io.h"
 #include "incise/engine/tissue_map.h"
+#include "incise/scenarios/field_view.h"
 #include "incise/volumes/volume.h"
 
 namespace incise::scenarios {
@@ -101,11 +102,7 @@ nlohmann::json runMeshJob(const MeshJob& job) {
                                                 : ", raw scanner units: run `incise inspect` for suggested iso values") +
                      ")");
 
-  engine::LatticeFieldView view;
-  view.dims = field.dims;
-  view.indexToWorld = field.indexToWorld;
-  view.values = field.values.data();
-  view.labels = field.labels.data();
+  const engine::LatticeFieldView view = latticeView(field);
   engine::MeshOptions mo;
   mo.iso = job.iso;
 

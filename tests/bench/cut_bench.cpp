@@ -24,6 +24,7 @@
 
 #include "incise/engine/cutter.h"
 #include "incise/engine/tissue_map.h"
+#include "incise/scenarios/field_view.h"
 #include "incise/scenarios/runner.h"
 #include "incise/scenarios/scenario.h"
 #include "incise/volumes/field.h"
@@ -105,10 +106,7 @@ void BM_CutStepVsTissueSize(benchmark::State& state) {
   incise::volumes::FieldOptions fo;
   fo.spacingMm = 1.0;
   const incise::volumes::SampledField field = incise::volumes::sampleField(volume, fo);
-  incise::engine::LatticeFieldView view;
-  view.dims = field.dims;
-  view.indexToWorld = field.indexToWorld;
-  view.values = field.values.data();
+  const incise::engine::LatticeFieldView view = incise::scenarios::latticeView(field);
   incise::engine::MeshOptions mo;
   mo.iso = 500.0f;
 

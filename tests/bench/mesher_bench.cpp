@@ -30,6 +30,7 @@
 #include <tbb/global_control.h>
 
 #include "incise/engine/tissue_map.h"
+#include "incise/scenarios/field_view.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/volume.h"
 
@@ -55,13 +56,7 @@ std::size_t heapBytes() {
 /// A volume on its own voxel lattice, loaded once per process.
 struct Field {
   volumes::SampledField field;
-  engine::LatticeFieldView view() const {
-    engine::LatticeFieldView v;
-    v.dims = field.dims;
-    v.indexToWorld = field.indexToWorld;
-    v.values = field.values.data();
-    return v;
-  }
+  engine::LatticeFieldView view() const { return scenarios::latticeView(field); }
   std::size_t cubes() const {
     return std::size_t(field.dims[0] - 1) * (field.dims[1] - 1) * (field.dims[2] - 1);
   }

@@ -37,6 +37,7 @@
 
 #include "flying_edges_reference.h"
 #include "incise/engine/tissue_map.h"
+#include "incise/scenarios/field_view.h"
 #include "incise/scenarios/scoring.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/volume.h"
@@ -350,13 +351,7 @@ inline FlyingEdgesComparison compareWithFlyingEdges(const engine::LatticeFieldVi
 struct LoadedField {
   volumes::Volume volume;
   volumes::SampledField field;
-  engine::LatticeFieldView view() const {
-    engine::LatticeFieldView v;
-    v.dims = field.dims;
-    v.indexToWorld = field.indexToWorld;
-    v.values = field.values.data();
-    return v;
-  }
+  engine::LatticeFieldView view() const { return scenarios::latticeView(field); }
 };
 
 /// Reads @p pathOrSpec (file or "phantom:...") and samples it on its voxel lattice.
