@@ -27,7 +27,7 @@ function(incise_add_test)
 endfunction()
 
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/tmp)
-foreach(module engine volumes render scenarios app reference)
+foreach(module base engine volumes render scenarios app reference)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

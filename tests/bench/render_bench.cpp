@@ -14,12 +14,14 @@
 #include <filesystem>
 #include <string>
 
+#include "incise/base/stopwatch.h"
 #include "incise/render/png_queue.h"
 #include "incise/render/renderer.h"
 
 namespace {
 
 using namespace incise::render;
+using incise::msSince;
 using Clock = std::chrono::steady_clock;
 
 // A smooth height field of n x n quads (2 n^2 triangles) over 200 x 200 mm; @p phase moves
@@ -86,10 +88,6 @@ bool haveEgl(benchmark::State& state) {
     return true;
   state.SkipWithError(("EGL not available: " + why).c_str());
   return false;
-}
-
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
 void BM_Draw(benchmark::State& state) {
