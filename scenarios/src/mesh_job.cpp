@@ -10,28 +10,22 @@
 
 #include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
+#include "incise/base/format.h"
+#include "incise/base/stopwatch.h"
 #include "incise/engine/mesh_io.h"
 #include "incise/engine/tissue_map.h"
+#include "incise/scenarios/field_view.h"
 #include "incise/volumes/volume.h"
 
 namespace incise::scenarios {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 
 /// Bytes the allocator holds for the program (heap and mmapped blocks).
 std::size_t heapBytes() {
   const struct mallinfo2 mi = mallinfo2();
   return mi.uordblks + mi.hblkhd;
-}
-
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
 }
 
 } // namespace
@@ -108,11 +102,7 @@ nlohmann::json runMeshJob(const MeshJob& job) {
                                                 : ", raw scanner units: run `incise inspect` for suggested iso values") +
                      ")");
 
-  engine::LatticeFieldView view;
-  view.dims = field.dims;
-  view.indexToWorld = field.indexToWorld;
-  view.values = field.values.data();
-  view.labels = field.labels.data();
+  const engine::LatticeFieldView view = latticeView(field);
   engine::MeshOptions mo;
   mo.iso = job.iso;
 

@@ -20,6 +20,7 @@
 
 #include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
+#include "incise/base/stopwatch.h"
 #include "incise/engine/mesh_io.h"
 #include "incise/engine/simulation.h"
 #include "incise/scenarios/field_view.h"
@@ -35,38 +36,6 @@ namespace incise::scenarios {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
-/// Trilinear lookup in a sampled field (world mm), outsideValue beyond it.
-struct FieldSampler {
-  const volumes::SampledField& f;
-  Eigen::Matrix3d inv;
-  Eigen::Vector3d offset;
-  explicit FieldSampler(const volumes::SampledField& field) : f(field) {
-    Eigen::Matrix3d m;
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c)
-        m(r, c) = field.indexToWorld[r * 4 + c];
-      offset[r] = field.indexToWorld[r * 4 + 3];
-    }
-    inv = m.inverse();
-  }
-  float at(const Eigen::Vector3d& world) const {
-    const Eigen::Vector3d g = inv * (world - offset);
-    const int x0 = int(std::floor(g.x())), y0 = int(std::floor(g.y())), z0 = int(std::floor(g.z()));
-    if (x0 < 0 || y0 < 0 || z0 < 0 || x0 + 1 >= f.dims[0] || y0 + 1 >= f.dims[1] || z0 + 1 >= f.dims[2])
-      return f.outsideValue;
-    const double fx = g.x() - x0, fy = g.y() - y0, fz = g.z() - z0;
-    auto v = [&](int dx, int dy, int dz) {
-      return double(f.values[std::size_t(x0 + dx) + std::size_t(f.dims[0]) * (std::size_t(y0 + dy) + std::size_t(f.dims[1]) * std::size_t(z0 + dz))]);
-    };
-    const double c00 = v(0, 0, 0) * (1 - fx) + v(1, 0, 0) * fx, c10 = v(0, 1, 0) * (1 - fx) + v(1, 1, 0) * fx;
-    const double c01 = v(0, 0, 1) * (1 - fx) + v(1, 0, 1) * fx, c11 = v(0, 1, 1) * (1 - fx) + v(1, 1, 1) * fx;
-    return float((c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz);
-  }
-};
 
 /// SIGINT and SIGTERM during a run: the first asks the loop to stop after the current step
 /// (the run then writes what it has and exits 128 + the signal); a second one ends the
@@ -473,14 +442,15 @@ void exciseRegion(const Scenario& sc, engine::Simulation& sim, RunReport& report
 /// The part of the swept surface inside the tissue: each triangle subdivided to edges of at
 /// most @p maxEdge and the pieces whose centroid lies inside kept.
 TriangleSoup sweptInsideTissue(const std::vector<engine::SweptTriangle>& swept,
-                               const FieldSampler& field, float iso, double maxEdge) {
+                               const volumes::SampledField& field, float iso, double maxEdge) {
   TriangleSoup out;
   for (const auto& t : swept) {
     const double longest = std::max({(t[1] - t[0]).norm(), (t[2] - t[1]).norm(), (t[0] - t[2]).norm()});
     const int n = std::clamp(int(std::ceil(longest / maxEdge)), 1, 64);
     auto point = [&](int i, int j) { return t[0] + (t[1] - t[0]) * (double(i) / n) + (t[2] - t[0]) * (double(j) / n); };
     auto emit = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
-      if (field.at((a + b + c) / 3.0) <= iso)
+      const Eigen::Vector3d m = (a + b + c) / 3.0;
+      if (volumes::sampleAt(field, {m.x(), m.y(), m.z()}) <= iso)
         return;
       const std::uint32_t base = std::uint32_t(out.vertices.size());
       out.vertices.insert(out.vertices.end(), {a, b, c});
@@ -547,8 +517,7 @@ void scoreCut(const Scenario& sc, const engine::Simulation& sim, const Scene& sc
   cut.mode = sc.cut.mode == CutDef::Mode::Snap ? "snap" : "split";
   const double h = scene.cellSize;
   const TriangleSoup achieved = cutWalls(surface);
-  const FieldSampler sampler(scene.field);
-  const TriangleSoup swept = sweptInsideTissue(sim.cutter().sweptSurface(), sampler, sc.surfaceIso(), 0.5 * h);
+  const TriangleSoup swept = sweptInsideTissue(sim.cutter().sweptSurface(), scene.field, sc.surfaceIso(), 0.5 * h);
   const double tolerance = sc.target ? sc.target->toleranceMm : 1.0;
   cut.achievedAreaMm2 = soupArea(achieved);
   cut.sweptAreaInTissueMm2 = soupArea(swept);

@@ -1,5 +1,4 @@
-// The mesher's view of a sampled field: the one adapter from volumes' SampledField to the
-// engine's LatticeFieldView.
+// The mesher's view of a sampled volume: volumes' SampledField as engine's LatticeFieldView.
 #pragma once
 
 #include "incise/engine/lattice_field.h"
@@ -7,14 +6,10 @@
 
 namespace incise::scenarios {
 
-/// A view into @p field (which must outlive it): dims, transform, values and labels.
-inline engine::LatticeFieldView latticeView(const volumes::SampledField& field) {
-  engine::LatticeFieldView v;
-  v.dims = field.dims;
-  v.indexToWorld = field.indexToWorld;
-  v.values = field.values.data();
-  v.labels = field.labels.empty() ? nullptr : field.labels.data();
-  return v;
-}
+/// A view of @p field for the mesher: same lattice, transform, values and labels (labels
+/// null when the field has none). The view points into @p field, which must outlive it and
+/// must not be resized while it is in use.
+/// @param[in] field the sampled volume
+engine::LatticeFieldView latticeView(const volumes::SampledField& field);
 
 } // namespace incise::scenarios
