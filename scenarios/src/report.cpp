@@ -90,6 +90,14 @@ const char* const kScoreFormula =
     "0.20*(1-min(1,mean|depth error|/tol)) + 0.10*(1-min(1,damage/planned area))); "
     "0 for no cut; at most 40 if a no-go structure was touched";
 
+UncutArea uncutArea(const SurfaceDistance& fidelity) {
+  const DirectedDistance& swept = fidelity.referenceToAchieved;
+  UncutArea u;
+  u.areaMm2 = std::max(0.0, swept.areaMm2 - swept.areaWithinFixedMm2);
+  u.fraction = swept.areaMm2 > 0 ? u.areaMm2 / swept.areaMm2 : 0.0;
+  return u;
+}
+
 StepTimeStats stepTimeStats(const TimingSection& t) {
   StepTimeStats s;
   std::vector<double> cut, plain;
@@ -133,8 +141,12 @@ json toJson(const RunReport& r) {
               {"unsupported_cells", c.unsupportedCells},
               {"achieved_area_mm2", c.achievedAreaMm2},
               {"swept_area_in_tissue_mm2", c.sweptAreaInTissueMm2}};
-  if (c.fidelity)
+  if (c.fidelity) {
+    const UncutArea u = uncutArea(*c.fidelity);
     cut["fidelity"] = toJson(*c.fidelity);
+    cut["fidelity"]["uncut_area_mm2"] = u.areaMm2;
+    cut["fidelity"]["uncut_fraction"] = u.fraction;
+  }
   if (c.accuracy)
     cut["accuracy"] = toJson(*c.accuracy);
   j["cut"] = cut;

@@ -150,7 +150,9 @@ std::string headlineCards(const RunReport& r) {
   card("completeness", acc ? std::optional<double>(acc->distance.completeness) : std::nullopt, "");
   card("precision", acc ? std::optional<double>(acc->distance.precision) : std::nullopt, "");
   card("mean deviation", acc ? std::optional<double>(acc->distance.meanMm) : std::nullopt, "mm");
-  card("depth error (mean)", acc ? std::optional<double>(acc->depthError.meanMm) : std::nullopt, "mm");
+  card("depth error (mean |e|)", acc ? std::optional<double>(acc->depthError.meanAbsMm) : std::nullopt, "mm");
+  card("too deep (mean)", acc ? std::optional<double>(acc->depthError.tooDeepMm) : std::nullopt, "mm");
+  card("too shallow (mean)", acc ? std::optional<double>(acc->depthError.tooShallowMm) : std::nullopt, "mm");
   card("simulator error (HD95)", fid ? std::optional<double>(fid->hd95Mm) : std::nullopt, "mm");
   card("run time", r.timing.wallS, "s");
   o << "</div>";
@@ -215,7 +217,14 @@ std::string metricTables(const RunReport& r) {
     o << row("Hausdorff", fmt(d.hausdorffMm, 3, "mm")) << row("HD95", fmt(d.hd95Mm, 3, "mm"))
       << row("mean deviation", fmt(d.meanMm, 3, "mm")) << row("RMS deviation", fmt(d.rmsMm, 3, "mm"))
       << row("completeness", fmt(d.completeness)) << row("precision", fmt(d.precision))
-      << row("depth error mean / max", fmt(acc->depthError.meanMm, 3, "mm") + " / " + fmt(acc->depthError.maxMm, 3, "mm"))
+      << row("depth error mean |e| / signed mean / worst", fmt(acc->depthError.meanAbsMm, 3, "mm") + " / " +
+                                                              fmt(acc->depthError.meanMm, 3, "mm") + " / " +
+                                                              fmt(acc->depthError.maxAbsMm, 3, "mm"))
+      << row("too deep / too shallow (mean over those stations)",
+             fmt(acc->depthError.tooDeepMm, 3, "mm") + " at " + fmt(acc->depthError.tooDeepStations) + " / " +
+                 fmt(acc->depthError.tooShallowMm, 3, "mm") + " at " + fmt(acc->depthError.tooShallowStations) +
+                 " of " + fmt(acc->depthError.stations) + " stations")
+      << row("completeness at " + fmt(d.fixedToleranceMm, 3, "mm"), fmt(d.completenessFixed))
       << row("length planned / achieved", fmt(acc->plannedLengthMm, 3, "mm") + " / " + fmt(acc->achievedLengthMm, 3, "mm"))
       << row("damage outside tolerance", fmt(acc->damageAreaMm2, 3, "mm&sup2;"))
       << row("no-go touched", fmt(acc->noGo.touched));
@@ -227,6 +236,9 @@ std::string metricTables(const RunReport& r) {
   if (const auto& fid = r.cut.fidelity)
     o << row("Hausdorff", fmt(fid->hausdorffMm, 3, "mm")) << row("HD95", fmt(fid->hd95Mm, 3, "mm"))
       << row("mean", fmt(fid->meanMm, 3, "mm")) << row("RMS", fmt(fid->rmsMm, 3, "mm"))
+      << row("swept area in tissue left uncut", fmt(uncutArea(*fid).areaMm2, 4, "mm&sup2;") + " (" +
+                                                     fmt(100 * uncutArea(*fid).fraction, 3, "%") + ")")
+      << row("completeness at " + fmt(fid->fixedToleranceMm, 3, "mm"), fmt(fid->completenessFixed))
       << row("cut mode", fmt(r.cut.mode)) << row("cells split", fmt(r.cut.splitCells))
       << row("faces dissociated", fmt(r.cut.dissociatedFaces))
       << row("run time", fmt(r.timing.wallS, 3, "s"));

@@ -75,8 +75,33 @@ struct ComparisonDetail {
 
 // Fills per-sample distances to the tree (parallel, fixed slots) and reduces them serially
 // in sample order, so the sums do not depend on the thread count.
+/// The smallest sample distance at which the cumulative weight of the samples sorted by
+/// distance (ties by weight, so the order is fully determined) reaches @p fraction of the total.
+double weightedPercentile(const std::vector<double>& dist, const std::vector<double>& weight,
+                          double fraction) {
+  std::vector<std::pair<double, double>> order;
+  order.reserve(dist.size());
+  double total = 0.0;
+  for (std::size_t i = 0; i < dist.size(); ++i) {
+    order.emplace_back(dist[i], weight[i]);
+    total += weight[i];
+  }
+  if (order.empty())
+    return 0.0;
+  std::sort(order.begin(), order.end());
+  const double target = fraction * total;
+  double cum = 0.0;
+  for (const auto& [d, w] : order) {
+    cum += w;
+    if (cum >= target)
+      return d;
+  }
+  return order.back().first;
+}
+
 DirectedDistance measure(const SurfaceSamples& from, const std::vector<Vector3d>& corners,
-                         const TriangleBvh& to, double tol, std::vector<double>& dist) {
+                         const TriangleBvh& to, double tol, double fixedTol, double percentile,
+                         std::vector<double>& dist) {
   const std::size_t n = from.points.size();
   dist.assign(n, kInf);
   DirectedDistance out;
@@ -99,7 +124,7 @@ DirectedDistance measure(const SurfaceSamples& from, const std::vector<Vector3d>
                         hint = hit.triangle;
                       }
                     });
-  double sum = 0.0, sum2 = 0.0, wsum = 0.0, maxd = 0.0, within = 0.0;
+  double sum = 0.0, sum2 = 0.0, wsum = 0.0, maxd = 0.0, within = 0.0, withinFixed = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
     const double w = from.areas[i], d = dist[i];
     sum += w * d;
@@ -108,6 +133,8 @@ DirectedDistance measure(const SurfaceSamples& from, const std::vector<Vector3d>
     maxd = std::max(maxd, d);
     if (d <= tol)
       within += w;
+    if (d <= fixedTol)
+      withinFixed += w;
   }
   // Sample centroids sit inside their triangles; the corners complete the maximum (they have
   // no area, so the means and shares are unchanged).
@@ -127,6 +154,8 @@ DirectedDistance measure(const SurfaceSamples& from, const std::vector<Vector3d>
   out.meanMm = wsum > 0.0 ? sum / wsum : 0.0;
   out.rmsMm = wsum > 0.0 ? std::sqrt(sum2 / wsum) : 0.0;
   out.areaWithinMm2 = within;
+  out.areaWithinFixedMm2 = withinFixed;
+  out.p95Mm = weightedPercentile(dist, from.areas, percentile);
   return out;
 }
 
@@ -155,11 +184,13 @@ SurfaceDistance compareImpl(const TriangleSoup& a, const TriangleSoup& b,
   if (!(options.percentile > 0.0 && options.percentile <= 1.0))
     throw InputError("scoring percentile = " + std::to_string(options.percentile) +
                      ": must lie in (0, 1], e.g. 0.95 for HD95");
+  requirePositive(options.fixedToleranceMm, "scoring fixed tolerance_mm");
   validateSoup(a, "achieved cut");
   validateSoup(b, "reference surface");
 
   SurfaceDistance out;
   out.toleranceMm = options.toleranceMm;
+  out.fixedToleranceMm = options.fixedToleranceMm;
   out.spacingMm = options.spacingMm > 0.0 ? options.spacingMm : options.toleranceMm / 4.0;
 
   ComparisonDetail local;
@@ -170,20 +201,21 @@ SurfaceDistance compareImpl(const TriangleSoup& a, const TriangleSoup& b,
   const TriangleBvh bvhA(a);
 
   std::vector<double> distB;
-  out.achievedToReference =
-      measure(d.samplesA, usedVertices(a), d.bvhB, options.toleranceMm, d.distA);
-  out.referenceToAchieved = measure(samplesB, usedVertices(b), bvhA, options.toleranceMm, distB);
+  out.achievedToReference = measure(d.samplesA, usedVertices(a), d.bvhB, options.toleranceMm,
+                                    options.fixedToleranceMm, options.percentile, d.distA);
+  out.referenceToAchieved = measure(samplesB, usedVertices(b), bvhA, options.toleranceMm,
+                                    options.fixedToleranceMm, options.percentile, distB);
   const DirectedDistance& ab = out.achievedToReference;
   const DirectedDistance& ba = out.referenceToAchieved;
 
   if (a.empty() && b.empty()) {
     out.hausdorffMm = out.hd95Mm = out.meanMm = out.rmsMm = 0.0;
-    out.completeness = out.precision = 1.0;
+    out.completeness = out.precision = out.completenessFixed = out.precisionFixed = 1.0;
     return out;
   }
   if (a.empty() || b.empty()) {
     out.hausdorffMm = out.hd95Mm = out.meanMm = out.rmsMm = kInf;
-    out.completeness = out.precision = 0.0;
+    out.completeness = out.precision = out.completenessFixed = out.precisionFixed = 0.0;
     return out;
   }
   out.hausdorffMm = std::max(ab.maxMm, ba.maxMm);
@@ -199,26 +231,10 @@ SurfaceDistance compareImpl(const TriangleSoup& a, const TriangleSoup& b,
   out.completeness = share(ba.areaWithinMm2, ba.areaMm2);
   out.precision = share(ab.areaWithinMm2, ab.areaMm2);
 
-  // HD95: pooled samples of both directions sorted by distance (ties broken by weight, so
-  // the order is fully determined), first distance whose cumulative weight reaches the target.
-  std::vector<std::pair<double, double>> pooled;
-  pooled.reserve(d.distA.size() + distB.size());
-  for (std::size_t i = 0; i < d.distA.size(); ++i)
-    pooled.emplace_back(d.distA[i], d.samplesA.areas[i]);
-  for (std::size_t i = 0; i < distB.size(); ++i)
-    pooled.emplace_back(distB[i], samplesB.areas[i]);
-  std::sort(pooled.begin(), pooled.end());
-  const double target = options.percentile * area;
-  double cum = 0.0;
-  out.hd95Mm = pooled.back().first;
-  if (area > 0.0)
-    for (const auto& [dist, w] : pooled) {
-      cum += w;
-      if (cum >= target) {
-        out.hd95Mm = dist;
-        break;
-      }
-    }
+  out.completenessFixed = share(ba.areaWithinFixedMm2, ba.areaMm2);
+  out.precisionFixed = share(ab.areaWithinFixedMm2, ab.areaMm2);
+  // HD95: the larger of the two directed percentiles.
+  out.hd95Mm = std::max(ab.p95Mm, ba.p95Mm);
   return out;
 }
 
@@ -705,7 +721,7 @@ AccuracyResult scoreAccuracy(const TriangleSoup& achieved, const PlannedIncision
     latPlain[k] += std::abs(q[2]);
     ++latN[k];
   }
-  double errSum = 0.0, errAbsSum = 0.0;
+  double errSum = 0.0, errAbsSum = 0.0, deepSum = 0.0, shallowSum = 0.0;
   out.depthError.maxMm = -kInf;
   out.depthError.minMm = kInf;
   for (std::size_t k = 0; k < nst; ++k) {
@@ -722,7 +738,18 @@ AccuracyResult scoreAccuracy(const TriangleSoup& achieved, const PlannedIncision
     out.depthError.maxMm = std::max(out.depthError.maxMm, e);
     out.depthError.minMm = std::min(out.depthError.minMm, e);
     out.depthError.maxAbsMm = std::max(out.depthError.maxAbsMm, std::abs(e));
+    if (e > kDepthDeadbandMm) {
+      deepSum += e;
+      ++out.depthError.tooDeepStations;
+    } else if (e < -kDepthDeadbandMm) {
+      shallowSum += e;
+      ++out.depthError.tooShallowStations;
+    }
   }
+  out.depthError.stations = nst;
+  const DepthError& de = out.depthError;
+  out.depthError.tooDeepMm = de.tooDeepStations ? deepSum / double(de.tooDeepStations) : 0.0;
+  out.depthError.tooShallowMm = de.tooShallowStations ? shallowSum / double(de.tooShallowStations) : 0.0;
   out.depthError.meanMm = errSum / static_cast<double>(nst);
   out.depthError.meanAbsMm = errAbsSum / static_cast<double>(nst);
 
@@ -789,6 +816,9 @@ nlohmann::json toJson(const SurfaceDistance& d) {
   j["rms_mm"] = finiteOrNull(d.rmsMm);
   j["completeness"] = d.completeness;
   j["precision"] = d.precision;
+  j["completeness_fixed"] = d.completenessFixed;
+  j["precision_fixed"] = d.precisionFixed;
+  j["fixed_tolerance_mm"] = d.fixedToleranceMm;
   j["tolerance_mm"] = d.toleranceMm;
   j["spacing_mm"] = d.spacingMm;
   j["area_achieved_mm2"] = d.achievedToReference.areaMm2;
@@ -802,7 +832,12 @@ nlohmann::json toJson(const AccuracyResult& r) {
                          {"max", finiteOrNull(r.depthError.maxMm)},
                          {"min", finiteOrNull(r.depthError.minMm)},
                          {"mean_abs", finiteOrNull(r.depthError.meanAbsMm)},
-                         {"max_abs", finiteOrNull(r.depthError.maxAbsMm)}};
+                         {"max_abs", finiteOrNull(r.depthError.maxAbsMm)},
+                         {"too_deep", r.depthError.tooDeepMm},
+                         {"too_shallow", r.depthError.tooShallowMm},
+                         {"too_deep_stations", r.depthError.tooDeepStations},
+                         {"too_shallow_stations", r.depthError.tooShallowStations},
+                         {"stations", r.depthError.stations}};
   j["length_mm"] = {{"planned", r.plannedLengthMm}, {"achieved", r.achievedLengthMm}};
   j["damage_area_mm2"] = r.damageAreaMm2;
   j["planned_area_mm2"] = r.plannedAreaMm2;

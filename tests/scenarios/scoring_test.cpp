@@ -197,7 +197,48 @@ TEST(CompareSurfaces, PlaneAgainstItselfIsZero) {
   EXPECT_DOUBLE_EQ(r.precision, 1.0);
 }
 
-TEST(CompareSurfaces, Hd95IsTheAreaWeightedPercentileOfPooledDistances) {
+TEST(CompareSurfaces, Hd95IsTheLargerOfTheTwoDirectedPercentiles) {
+  // A = B (100 mm^2) plus a 10 mm^2 flap 3 mm above it. Pooled, 200 of 210 mm^2 lie at
+  // distance 0 (95.2 %), which would give 0; directed from A only 100 of 110 mm^2 (90.9 %) do,
+  // so p95(A, B) = 3 mm, p95(B, A) = 0 and HD95 = 3 mm.
+  const TriangleSoup b = rectangle(0, 10, 0, 10, 0);
+  const TriangleSoup a = concat(b, rectangle(2, 7, 2, 4, 3.0, 1, 1));
+  const SurfaceDistance r = compareSurfaces(a, b, DistanceOptions{});
+  EXPECT_NEAR(r.achievedToReference.p95Mm, 3.0, 1e-12);
+  EXPECT_LT(r.referenceToAchieved.p95Mm, 1e-12);
+  EXPECT_NEAR(r.hd95Mm, 3.0, 1e-12);
+}
+
+TEST(CompareSurfaces, FixedToleranceSharesDoNotDependOnTau) {
+  // A is B lifted by 0.5 mm: within tau = 1 everywhere, never within the fixed 0.25 mm.
+  const TriangleSoup b = rectangle(0, 10, 0, 10, 0);
+  const TriangleSoup a = rectangle(0, 10, 0, 10, 0.5);
+  DistanceOptions opt;
+  opt.toleranceMm = 1.0;
+  const SurfaceDistance r = compareSurfaces(a, b, opt);
+  EXPECT_DOUBLE_EQ(r.completeness, 1.0);
+  EXPECT_DOUBLE_EQ(r.completenessFixed, 0.0);
+  EXPECT_DOUBLE_EQ(r.precisionFixed, 0.0);
+  opt.toleranceMm = 0.1;
+  EXPECT_DOUBLE_EQ(compareSurfaces(a, b, opt).completenessFixed, 0.0);
+}
+
+TEST(ScoreAccuracy, TooDeepAndTooShallowAreMeansOverTheirOwnStations) {
+  // Planned 4 mm over 20 mm; cut 5 mm deep over the first half and 3.5 mm over the second.
+  // The signed mean (+0.25 mm) hides both errors; the split shows them.
+  const TriangleSoup achieved = concat(buildPlannedSurface(straightPlan(0, 9.8, 0, 5, 8)),
+                                       buildPlannedSurface(straightPlan(10.2, 20, 0, 3.5, 8)));
+  const AccuracyResult r = scoreAccuracy(achieved, straightPlan(0, 20, 0, 4, 21));
+  ASSERT_EQ(r.depthError.stations, 20u);
+  EXPECT_EQ(r.depthError.tooDeepStations, 10u);
+  EXPECT_EQ(r.depthError.tooShallowStations, 10u);
+  EXPECT_NEAR(r.depthError.tooDeepMm, 1.0, 1e-9);
+  EXPECT_NEAR(r.depthError.tooShallowMm, -0.5, 1e-9);
+  EXPECT_NEAR(r.depthError.meanMm, 0.25, 1e-9);
+  EXPECT_NEAR(r.depthError.meanAbsMm, 0.75, 1e-9);
+}
+
+TEST(CompareSurfaces, Hd95IsTheAreaWeightedPercentileOfEachDirection) {
   // A = B plus a 1 mm^2 flap 3 mm above it. Pooled area 201 mm^2, of which 200 at distance 0.
   const TriangleSoup b = rectangle(0, 10, 0, 10, 0);
   const TriangleSoup a = concat(b, rectangle(2, 3, 2, 3, 3.0, 1, 1));

@@ -53,6 +53,14 @@ struct CutSection {
   std::optional<AccuracyResult> accuracy;  ///< achieved against the plan (with a target)
 };
 
+/// The swept surface inside tissue that the achieved cut missed: the part farther than the
+/// fixed tolerance (SurfaceDistance::fixedToleranceMm, 0.25 mm) from every cut wall.
+struct UncutArea {
+  double areaMm2 = 0;   ///< mm^2
+  double fraction = 0;  ///< of the swept area inside tissue, [0, 1]
+};
+UncutArea uncutArea(const SurfaceDistance& fidelity);
+
 struct ExcisionSection {
   std::size_t removedCells = 0;
   double removedVolumeMm3 = 0;

@@ -15,12 +15,13 @@
 //   Hausdorff           max(h(A,B), h(B,A))
 //   mean                (integral over A of d(a,B) + integral over B of d(b,A)) / (|A| + |B|)
 //   RMS                 sqrt of the same with d^2
-//   HD95                the area-weighted 95th percentile of the pooled distances: the samples
-//                       of both directions are pooled, each weighted by the area it stands
-//                       for, sorted by distance, and HD95 is the smallest sample distance at
-//                       which the cumulative weight reaches 0.95 * (|A| + |B|)
+//   HD95                max(p95(A,B), p95(B,A)): the larger of the two directed 95th
+//                       percentiles, p95(A,B) being the smallest sample distance of A at which
+//                       the cumulative area of A's samples (sorted by distance) reaches 0.95|A|
 //   completeness        share of B's area within tau of A  (area of B with d(b,A) <= tau) / |B|
 //   precision           share of A's area within tau of B  (area of A with d(a,B) <= tau) / |A|
+//   *_fixed             the same two shares at a fixed tolerance (0.25 mm), independent of
+//                       the cell size and of tau
 // Empty soups: if both are empty the surfaces agree (distances 0, shares 1). If only one is
 // empty, every distance is +infinity (null in JSON) and both shares are 0.
 // Integrals are sample sums, so values carry a sampling error of about the sample spacing
@@ -137,6 +138,8 @@ struct DirectedDistance {
   double rmsMm = 0.0;          ///< area-weighted RMS distance, mm
   double areaMm2 = 0.0;        ///< area of the "from" surface, mm^2
   double areaWithinMm2 = 0.0;  ///< area of "from" within tolerance of "to", mm^2
+  double areaWithinFixedMm2 = 0.0; ///< area of "from" within the fixed tolerance of "to", mm^2
+  double p95Mm = 0.0;          ///< directed percentile (DistanceOptions::percentile), mm
   std::size_t sampleCount = 0; ///< samples of "from"
 };
 
@@ -146,6 +149,7 @@ struct DistanceOptions {
   double spacingMm = 0.0;       ///< sample spacing, mm; 0 = toleranceMm / 4
   double percentile = 0.95;     ///< the "95" of HD95, in (0, 1]
   int maxSubdivisions = 64;     ///< cap on per-triangle subdivisions (see sampleSurface)
+  double fixedToleranceMm = 0.25; ///< tolerance of completeness_fixed / precision_fixed, mm, > 0
 };
 
 /// Symmetric comparison of an achieved surface A against a reference B (see the definitions
@@ -157,6 +161,9 @@ struct SurfaceDistance {
   double rmsMm = 0.0;       ///< mm; +inf likewise
   double completeness = 1.0; ///< share of B's area within tolerance of A, [0, 1]
   double precision = 1.0;    ///< share of A's area within tolerance of B, [0, 1]
+  double completenessFixed = 1.0; ///< share of B's area within the fixed tolerance of A
+  double precisionFixed = 1.0;    ///< share of A's area within the fixed tolerance of B
+  double fixedToleranceMm = 0.25; ///< the fixed tolerance used, mm
   double toleranceMm = 1.0;  ///< the tau used, mm
   double spacingMm = 0.25;   ///< the sample spacing used, mm
   DirectedDistance achievedToReference; ///< A's samples against B
@@ -241,7 +248,12 @@ struct DepthError {
   double minMm = 0.0;     ///< smallest signed error (worst under-cut), mm
   double meanAbsMm = 0.0; ///< mean |error|, mm
   double maxAbsMm = 0.0;  ///< largest |error|, mm
+  double tooDeepMm = 0.0;    ///< mean error over the stations cut too deep (error > deadband), mm; 0 if none
+  double tooShallowMm = 0.0; ///< mean error over the stations cut too shallow (error < -deadband), mm (<= 0); 0 if none
+  std::size_t tooDeepStations = 0, tooShallowStations = 0, stations = 0;
 };
+/// Depth errors within this many mm of zero count as neither too deep nor too shallow.
+constexpr double kDepthDeadbandMm = 0.01;
 
 /// Accuracy of an achieved cut against the plan.
 struct AccuracyResult {
