@@ -60,8 +60,11 @@ int runValidate(const std::string& path, const std::vector<std::string>& overrid
   incise::scenarios::ParseOptions po;
   po.overrides = overrides;
   const auto sc = incise::scenarios::parseScenarioFile(scenarioPath(path), po);
+  // The volume too: the target against its bounds and the iso value against its data.
+  const auto range = incise::scenarios::validateAgainstVolume(sc);
   std::cout << sc.sourceName << ": valid (" << sc.simulation.steps << " steps of " << sc.simulation.dt
-            << " s, " << sc.tissues.size() << " tissues, " << sc.instruments.size() << " instruments)\n";
+            << " s, " << sc.tissues.size() << " tissues, " << sc.instruments.size()
+            << " instruments; data in the cropped volume " << range.min << " to " << range.max << ")\n";
   for (const auto& w : sc.warnings)
     std::cout << "warning: " << w << '\n';
   return 0;

@@ -99,22 +99,17 @@ Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report,
   checkTargetInside(sc, volumes::worldBounds(volume));
 
   t0 = Clock::now();
-  volumes::FieldOptions fo;
-  fo.spacingMm = sc.simulation.spacingMm;
+  // The plan decides the crop; fieldOptions() gives the box it names.
+  volumes::FieldOptions fo = fieldOptions(sc);
   const std::optional<Aabb> crop = plan.runs(Stage::Crop) ? cropRegion(sc) : std::nullopt;
-  if (crop) {
-    volumes::WorldBox box;
-    for (int a = 0; a < 3; ++a) {
-      box.min[a] = crop->min[a];
-      box.max[a] = crop->max[a];
-    }
-    fo.roi = box;
+  if (!crop)
+    fo.roi.reset();
+  else
     done.mark(Stage::Crop);
-  }
-  fo.tissues = tissueRanges(sc);
   Scene scene;
   scene.field = volumes::sampleField(volume, fo);
   scene.cellSize = scene.field.cellSize();
+  checkIsoInRange(sc, scene.field.values, scene.field.dims);
   report.timing.stageMs["classify"] = msSince(t0);
   done.mark(Stage::Classify);
 
@@ -130,6 +125,33 @@ Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report,
   return scene;
 }
 
+/// Warns for each target path point farther than the target's tolerance from the tissue's
+/// outer surface (the plan is meant to be drawn on the skin).
+void checkTargetOnSurface(const Scenario& sc, const engine::SurfaceMesh& surface, RunReport& report) {
+  if (!sc.target)
+    return;
+  TriangleSoup skin;
+  skin.vertices = surface.positions;
+  for (std::size_t t = 0; t < surface.triangles.size(); ++t)
+    if (surface.triangleTag[t] == std::uint8_t(engine::FaceTag::Surface))
+      skin.triangles.push_back(surface.triangles[t]);
+  if (skin.empty())
+    return;
+  const TriangleBvh bvh(skin);
+  const Target& target = *sc.target;
+  for (std::size_t i = 0; i < target.path.size(); ++i) {
+    const double d = bvh.nearest(target.path[i]).distanceMm;
+    if (d <= target.toleranceMm)
+      continue;
+    const std::string where = i < target.pointWhere.size() ? target.pointWhere[i] : sc.sourceName;
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "%.3g mm from the tissue surface, more than the target's tolerance (%.3g mm)",
+                  d, target.toleranceMm);
+    report.warnings.push_back(where + ": target.path[" + std::to_string(i) + "] lies " + buf +
+                              "; move the point onto the skin");
+  }
+}
+
 engine::TissueMap meshScene(const Scenario& sc, const Scene& scene, RunReport& report, Executed& done) {
   const auto t0 = Clock::now();
   engine::MeshOptions mo;
@@ -139,6 +161,7 @@ engine::TissueMap meshScene(const Scenario& sc, const Scene& scene, RunReport& r
   report.timing.stageMs["mesh"] = msSince(t0);
   report.topology.massInitialG = map.totalMass();
   done.mark(Stage::Mesh);
+  checkTargetOnSurface(sc, map.boundary(), report);
   return map;
 }
 

@@ -1,11 +1,15 @@
 // The parts of the scenario API that speak the volumes module's types. Kept apart because
 // field.h brings in OpenVDB.
+#include <algorithm>
 #include <cfloat>
+#include <cmath>
 #include <cstdio>
 
 #include "incise/base/error.h"
+#include "incise/base/format.h"
 #include "incise/scenarios/scenario.h"
 #include "incise/volumes/field.h"
+#include "incise/volumes/volume.h"
 
 namespace incise::scenarios {
 
@@ -47,6 +51,62 @@ void checkTargetInside(const Scenario& scenario, const volumes::WorldBox& bounds
   }
   if (!message.empty())
     throw InputError(message);
+}
+
+volumes::FieldOptions fieldOptions(const Scenario& sc) {
+  volumes::FieldOptions fo;
+  fo.spacingMm = sc.simulation.spacingMm;
+  if (const std::optional<Aabb> crop = cropRegion(sc)) {
+    volumes::WorldBox box;
+    for (int a = 0; a < 3; ++a) {
+      box.min[a] = crop->min[a];
+      box.max[a] = crop->max[a];
+    }
+    fo.roi = box;
+  }
+  fo.tissues = tissueRanges(sc);
+  return fo;
+}
+
+SampledFieldRange checkIsoInRange(const Scenario& sc, const std::vector<float>& values,
+                                  const std::array<int, 3>& dims) {
+  SampledFieldRange r{FLT_MAX, -FLT_MAX};
+  // The field has a one-sample border of the outside value; the data is what lies within.
+  for (int z = 1; z + 1 < dims[2]; ++z)
+    for (int y = 1; y + 1 < dims[1]; ++y)
+      for (int x = 1; x + 1 < dims[0]; ++x) {
+        const float v = values[std::size_t(x) + std::size_t(dims[0]) * (std::size_t(y) + std::size_t(dims[1]) * std::size_t(z))];
+        if (std::isfinite(v)) {
+          r.min = std::min(r.min, v);
+          r.max = std::max(r.max, v);
+        }
+      }
+  if (r.min > r.max)
+    return r; // no interior sample: sampleField already refuses such crops
+  const Tissue& outer = sc.tissues.at(sc.outerTissue);
+  const float iso = sc.surfaceIso();
+  const std::string key = "tissues[" + std::to_string(sc.outerTissue) + "] (" + outer.name + ") " +
+                          (outer.isIso ? "iso" : "range lower bound");
+  char range[160];
+  std::snprintf(range, sizeof range, "the data in the cropped volume spans %g to %g %s", double(r.min),
+                double(r.max), "(volume units)");
+  if (!(iso < r.max))
+    throw InputError(sc.sourceName + ": " + key + " = " + fmt(iso) + " leaves no sample inside the tissue: " +
+                     range + "; choose a value inside that range (incise inspect suggests iso values)");
+  if (!(iso >= r.min))
+    throw InputError(sc.sourceName + ": " + key + " = " + fmt(iso) + " puts every sample inside the tissue, "
+                     "so the whole crop box would become tissue: " + range +
+                     "; choose a value inside that range (incise inspect suggests iso values)");
+  return r;
+}
+
+SampledFieldRange validateAgainstVolume(const Scenario& sc) {
+  volumes::ReadOptions ro;
+  ro.maxVoxels = sc.volume.maxVoxels;
+  const volumes::Volume volume = volumes::readVolume(sc.volume.source, ro);
+  checkTargetInside(sc, volumes::worldBounds(volume));
+  const volumes::SampledField field = volumes::sampleField(volume, fieldOptions(sc));
+  return checkIsoInRange(sc, field.values, field.dims);
 }
 
 } // namespace incise::scenarios

@@ -517,3 +517,25 @@ TEST(RunCommand, AStagingFolderLeftByAKilledRunIsRemovedByTheNextRun) {
   EXPECT_FALSE(fs::exists(stagingOf(out, pid)));
   EXPECT_TRUE(fs::exists(dir / "out.partial-notanumber" / "keep.txt"));
 }
+
+TEST(ValidateCommand, IsoOutsideTheDataIsRefusedWithTheDataRange) {
+  const fs::path dir = testDir();
+  for (const char* iso : {"iso: 5000", "iso: -50"}) {
+    writeText(dir / "s.yaml", smallWithLine(6, std::string("    ") + iso));
+    const auto r = runIncise("validate " + shellQuote((dir / "s.yaml").string()), dir);
+    EXPECT_EQ(r.exitCode, 2) << iso;
+    EXPECT_CONTAINS(r.err, "s.yaml");
+    EXPECT_CONTAINS(r.err, "tissues[0] (tissue) iso");
+    EXPECT_CONTAINS(r.err, "the data in the cropped volume spans");
+  }
+}
+
+TEST(RunCommand, ATargetOffTheSkinIsWarnedWithItsDistance) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[-5, 0, 8], [5, 0, 8]], depth_mm: 2}\n");
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                               shellQuote((dir / "out").string()),
+                           dir);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  EXPECT_CONTAINS(r.err, "target.path[0] lies 3 mm from the tissue surface");
+}

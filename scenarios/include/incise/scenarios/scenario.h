@@ -19,6 +19,7 @@
 namespace incise::volumes {
 struct TissueRange;
 struct WorldBox;
+struct FieldOptions;
 } // namespace incise::volumes
 
 namespace incise::scenarios {
@@ -236,5 +237,24 @@ std::vector<volumes::TissueRange> tissueRanges(const Scenario& scenario);
 /// @p bounds (world mm; the loaded volume's bounds), naming the point's position in the file.
 /// Does nothing without a target.
 void checkTargetInside(const Scenario& scenario, const volumes::WorldBox& bounds);
+
+/// How the run samples the volume: the simulation spacing, the crop box (cropRegion) and the
+/// tissue ranges.
+volumes::FieldOptions fieldOptions(const Scenario& scenario);
+
+/// Throws incise::InputError when the outer surface's iso value leaves no sample, or every
+/// sample, of @p field (the cropped, resampled volume; its one-sample border excluded) inside
+/// the tissue, naming the scenario file, the tissue's key and the data's range there.
+struct SampledFieldRange {
+  float min = 0, max = 0; ///< volume units
+};
+SampledFieldRange checkIsoInRange(const Scenario& scenario, const std::vector<float>& values,
+                                  const std::array<int, 3>& dims);
+
+/// What `incise validate` checks beyond the file itself: reads the volume, checks the target
+/// against its bounds, and samples the cropped field to check the iso value. Returns the
+/// lattice dims and the data's range there.
+/// @throws InputError as the run would, before any meshing
+SampledFieldRange validateAgainstVolume(const Scenario& scenario);
 
 } // namespace incise::scenarios
