@@ -52,8 +52,26 @@ struct Series {
   std::vector<double> x, y;
 };
 
+/// Round tick positions (steps of 1, 2 or 5 times a power of ten) covering [lo, hi].
+std::vector<double> niceTicks(double lo, double hi, int target = 5) {
+  const double raw = (hi - lo) / target;
+  const double mag = std::pow(10.0, std::floor(std::log10(raw)));
+  double step = mag;
+  for (double m : {1.0, 2.0, 5.0, 10.0})
+    if (m * mag >= raw) {
+      step = m * mag;
+      break;
+    }
+  std::vector<double> t;
+  for (double v = std::ceil(lo / step) * step; v <= hi + 1e-9 * step; v += step)
+    t.push_back(std::abs(v) < 1e-12 * step ? 0.0 : v);
+  return t;
+}
+
+/// @param[in] minYSpan the y axis spans at least this much (so that noise far below a
+///                     tolerance does not fill the plot), centred on the data
 std::string svgPlot(const std::string& title, const std::string& xLabel, const std::string& yLabel,
-                    const std::vector<Series>& series, bool invertY = false) {
+                    const std::vector<Series>& series, bool invertY = false, double minYSpan = 0.0) {
   const double W = 560, H = 240, L = 56, R = 14, T = 28, B = 38;
   double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
   for (const auto& s : series)
@@ -73,9 +91,11 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
   }
   if (x1 - x0 < 1e-12)
     x1 = x0 + 1;
-  if (y1 - y0 < 1e-12) {
-    y0 -= 0.5;
-    y1 += 0.5;
+  const double span = std::max({y1 - y0, minYSpan, 1e-12});
+  if (y1 - y0 < span) {
+    const double mid = 0.5 * (y0 + y1);
+    y0 = mid - 0.5 * (span > 1e-12 ? span : 1.0);
+    y1 = mid + 0.5 * (span > 1e-12 ? span : 1.0);
   }
   const double pad = 0.05 * (y1 - y0);
   y0 -= pad;
@@ -86,13 +106,15 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
     return invertY ? T + f * (H - T - B) : H - B - f * (H - T - B);
   };
   o << "<rect x='" << L << "' y='" << T << "' width='" << W - L - R << "' height='" << H - T - B << "' class='frame'/>";
-  for (int k = 0; k <= 4; ++k) {
-    const double yv = y0 + (y1 - y0) * k / 4, xv = x0 + (x1 - x0) * k / 4;
+  for (double yv : niceTicks(y0, y1)) {
     char b[32];
-    std::snprintf(b, sizeof b, "%.3g", yv);
+    std::snprintf(b, sizeof b, "%g", yv);
     o << "<line x1='" << L << "' x2='" << W - R << "' y1='" << Y(yv) << "' y2='" << Y(yv) << "' class='grid'/>";
     o << "<text x='" << L - 4 << "' y='" << Y(yv) + 4 << "' text-anchor='end' class='tick'>" << b << "</text>";
-    std::snprintf(b, sizeof b, "%.3g", xv);
+  }
+  for (double xv : niceTicks(x0, x1)) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%g", xv);
     o << "<text x='" << X(xv) << "' y='" << H - B + 14 << "' text-anchor='middle' class='tick'>" << b << "</text>";
   }
   o << "<text x='" << (L + W - R) / 2 << "' y='" << H - 6 << "' text-anchor='middle' class='axis'>" << esc(xLabel) << "</text>";
@@ -127,6 +149,11 @@ std::string dataUri(const std::string& path) {
     return "";
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   return "data:image/png;base64," + base64(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
+}
+
+/// A counter that should stay zero: shown in red with a mark when it did not.
+std::string flag(std::size_t v) {
+  return v == 0 ? "0" : "<span class='bad'>&#9888; " + std::to_string(v) + "</span>";
 }
 
 std::string row(const std::string& k, const std::string& v) {
@@ -187,6 +214,7 @@ std::string plotSection(const RunReport& r) {
   std::ostringstream o;
   o << "<section><h2>Along the incision and over the run</h2><div class='grid2'>";
   std::vector<double> arc, lateral, planned, achieved;
+  const double tol = r.cut.accuracy ? r.cut.accuracy->distance.toleranceMm : 0.0;
   if (r.cut.accuracy) {
     const DepthProfile& p = r.cut.accuracy->profile;
     arc = p.arcMm;
@@ -197,9 +225,9 @@ std::string plotSection(const RunReport& r) {
     }
   }
   o << svgPlot("Deviation from the plan along the incision", "arc length along the planned path (mm)",
-               "sideways deviation (mm)", {{"deviation", "#c2410c", arc, lateral}});
+               "sideways deviation (mm)", {{"deviation", "#c2410c", arc, lateral}}, false, 2 * tol);
   o << svgPlot("Depth along the incision", "arc length along the planned path (mm)", "depth (mm)",
-               {{"planned", "#2563eb", arc, planned}, {"achieved", "#b3261e", arc, achieved}}, true);
+               {{"planned", "#2563eb", arc, planned}, {"achieved", "#b3261e", arc, achieved}}, true, 2 * tol);
   const std::vector<double>& stepMs = r.timing.stepMs;
   std::vector<double> stepIdx(stepMs.size());
   for (std::size_t i = 0; i < stepIdx.size(); ++i)
@@ -253,13 +281,13 @@ std::string stateTables(const RunReport& r) {
   o << "<section class='grid2'><div><h2>Stability</h2><table>";
   if (const auto& st = r.stability) {
     const engine::StabilityCounters& c = st->counters;
-    o << row("NaN particles reset", fmt(c.nanCount)) << row("inverted cluster fits", fmt(c.invertedClusters))
+    o << row("NaN particles reset", flag(c.nanCount)) << row("inverted cluster fits", flag(c.invertedClusters))
       << row("degenerate clusters", fmt(c.degenerateClusters))
       << row("pseudo-inverse clamps", fmt(c.pseudoInverseClamps))
-      << row("speed-limit hits", fmt(c.speedLimitHits)) << row("max speed", fmt(c.maxSpeed, 4, "mm/s"))
+      << row("speed-limit hits", flag(c.speedLimitHits)) << row("max speed", fmt(c.maxSpeed, 4, "mm/s"))
       << row("kinetic energy", fmt(c.kineticEnergy, 4, "g mm&sup2;/s&sup2;"))
       << row("energy drift", fmt(c.energyDrift, 4, "g mm&sup2;/s&sup2;"))
-      << row("steps re-run", fmt(c.stepsRerun)) << row("reclusterings", fmt(c.reclusterings))
+      << row("steps re-run", flag(c.stepsRerun)) << row("reclusterings", fmt(c.reclusterings))
       << row("clusters", fmt(st->clusters)) << row("memberships", fmt(st->memberships))
       << row("plastic stage ran", fmt(c.plasticStageRan));
     if (st->stopped)
@@ -270,7 +298,8 @@ std::string stateTables(const RunReport& r) {
   o << "</table></div><div><h2>Topology and timing</h2><table>";
   const TopologySection& t = r.topology;
   o << row("cells", fmt(t.cells)) << row("darts", fmt(t.darts)) << row("particles", fmt(t.particles))
-    << row("edges", fmt(t.edges)) << row("boundary faces", fmt(t.boundaryFaces)) << row("pieces", fmt(t.pieces))
+    << row("edges", fmt(t.edges)) << row("boundary faces", fmt(t.boundaryFaces))
+    << row("pieces", t.pieces > 1 ? "<span class='bad'>" + fmt(t.pieces) + " (pieces were cut free)</span>" : fmt(t.pieces))
     << row("valid", fmt(t.valid)) << row("mass", fmt(t.massG, 6, "g"))
     << row("mass change (relative)", fmt(t.massRelativeChange(), 3));
   const StepTimeStats s = stepTimeStats(r.timing);
