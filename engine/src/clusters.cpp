@@ -9,6 +9,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "incise/base/error.h"
+#include "csr_patch.h"
 
 namespace incise::engine {
 
@@ -39,6 +40,91 @@ CellGraph buildCellGraph(const BodyDef& body) {
     g.offsets.push_back(static_cast<std::uint32_t>(g.neighbours.size()));
   }
   return g;
+}
+
+ParticleCells particleCellIncidence(const BodyDef& body) {
+  const std::size_t nc = body.cellCount(), np = body.particleCount();
+  ParticleCells pc;
+  pc.offsets.assign(np + 1, 0);
+  for (std::uint32_t p : body.cellParticles) ++pc.offsets[p + 1];
+  for (std::size_t p = 0; p < np; ++p) pc.offsets[p + 1] += pc.offsets[p];
+  pc.cells.resize(pc.offsets.back());
+  std::vector<std::uint32_t> fill(pc.offsets.begin(), pc.offsets.end() - 1);
+  for (std::size_t c = 0; c < nc; ++c)
+    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
+      pc.cells[fill[body.cellParticles[k]]++] = static_cast<std::uint32_t>(c);
+  return pc;
+}
+
+std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyChange& change,
+                                           ParticleCells& ioIncidence, CellGraph& ioGraph,
+                                           CellGraphScratch* ioScratch) {
+  CellGraphScratch local;
+  CellGraphScratch& scratch = ioScratch ? *ioScratch : local;
+  const std::size_t np = body.particleCount();
+  const std::size_t oldNp = ioIncidence.offsets.size() - 1;
+  // Cells whose particle list may differ: their incidence entries are re-derived.
+  std::vector<std::uint32_t> edited = change.changedCells;
+  edited.insert(edited.end(), change.removedCells.begin(), change.removedCells.end());
+  for (const auto& nc2 : change.newCells) edited.push_back(nc2[0]);
+  std::sort(edited.begin(), edited.end());
+  edited.erase(std::unique(edited.begin(), edited.end()), edited.end());
+  auto isEdited = [&](std::uint32_t c) { return std::binary_search(edited.begin(), edited.end(), c); };
+
+  // 1) Incidence rows of the touched particles: their old cells that were not edited, plus
+  //    the edited cells that hold them now.
+  const std::vector<std::uint32_t>& touched = change.touchedParticles;
+  std::vector<std::vector<std::uint32_t>> rows(touched.size());
+  auto rowOf = [&](std::uint32_t p) -> std::vector<std::uint32_t>* {
+    const auto it = std::lower_bound(touched.begin(), touched.end(), p);
+    return (it != touched.end() && *it == p) ? &rows[static_cast<std::size_t>(it - touched.begin())] : nullptr;
+  };
+  std::vector<std::uint32_t> oldCellsOfTouched; // for the graph rows below
+  for (std::size_t k = 0; k < touched.size(); ++k) {
+    const std::uint32_t p = touched[k];
+    if (p >= oldNp) continue;
+    for (std::uint32_t t = ioIncidence.offsets[p]; t < ioIncidence.offsets[p + 1]; ++t) {
+      const std::uint32_t c = ioIncidence.cells[t];
+      oldCellsOfTouched.push_back(c);
+      if (!isEdited(c)) rows[k].push_back(c);
+    }
+  }
+  for (std::uint32_t c : edited)
+    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k) {
+      std::vector<std::uint32_t>* row = rowOf(body.cellParticles[k]);
+      if (!row)
+        throw InputError("topology change: particle " + std::to_string(body.cellParticles[k]) +
+                         " of edited cell " + std::to_string(c) + " is missing from touchedParticles");
+      row->push_back(c);
+    }
+  for (auto& row : rows) {
+    std::sort(row.begin(), row.end());
+    row.erase(std::unique(row.begin(), row.end()), row.end());
+  }
+  detail::patchCsr(np, touched, rows, ioIncidence.offsets, ioIncidence.cells, scratch.offsets[0], scratch.data[0]);
+
+  // 2) Graph rows: a pair of cells gained or lost a shared particle only through a touched
+  //    particle, so the rows to redo are the cells around touched particles, before and after.
+  std::vector<std::uint32_t> redo = std::move(oldCellsOfTouched);
+  for (const auto& row : rows) redo.insert(redo.end(), row.begin(), row.end());
+  redo.insert(redo.end(), edited.begin(), edited.end());
+  std::sort(redo.begin(), redo.end());
+  redo.erase(std::unique(redo.begin(), redo.end()), redo.end());
+  std::vector<std::vector<std::uint32_t>> graphRows(redo.size());
+  for (std::size_t k = 0; k < redo.size(); ++k) {
+    const std::uint32_t c = redo[k];
+    auto& row = graphRows[k];
+    for (std::uint32_t t = body.cellOffsets[c]; t < body.cellOffsets[c + 1]; ++t) {
+      const std::uint32_t p = body.cellParticles[t];
+      for (std::uint32_t u = ioIncidence.offsets[p]; u < ioIncidence.offsets[p + 1]; ++u)
+        if (ioIncidence.cells[u] != c) row.push_back(ioIncidence.cells[u]);
+    }
+    std::sort(row.begin(), row.end());
+    row.erase(std::unique(row.begin(), row.end()), row.end());
+  }
+  detail::patchCsr(body.cellCount(), redo, graphRows, ioGraph.offsets, ioGraph.neighbours, scratch.offsets[1],
+                   scratch.data[1]);
+  return redo;
 }
 
 std::vector<Eigen::Vector3d> cellCentroids(const BodyDef& body) {

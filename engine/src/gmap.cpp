@@ -462,6 +462,7 @@ TissueMap TissueMap::fromLattice(const LatticeFieldView& field, const MeshOption
   m.cellSize = (lin.col(0).norm() + lin.col(1).norm() + lin.col(2).norm()) / 3.0;
   Mesher mesher(field, options, m);
   mesher.run(timings);
+  m.rebuildBodyTopology();
   if (m.cellVolume.empty())
     throw InputError("mesh: no cell is inside the iso-surface (no sample above the iso value " +
                      std::to_string(options.iso) + "); lower the iso value or check the region "
@@ -564,29 +565,7 @@ SurfaceMesh TissueMap::boundary() const {
   return out;
 }
 
-BodyDef TissueMap::body() const {
-  const Impl& m = *impl_;
-  BodyDef b;
-  b.restPositions = m.rest;
-  b.masses = m.mass;
-  b.cellVolumes = m.cellVolume;
-  b.cellTissue = m.cellTissue;
-  b.materials = m.materials;
-  b.edgeStiffness = m.edgeStiffness;
-  // Distinct particles of each cell, in increasing id order (deterministic).
-  std::vector<std::vector<std::uint32_t>> perCell(m.cellVolume.size());
-  for (auto d = m.lcc.darts().begin(); d != m.lcc.darts().end(); ++d)
-    perCell[m.lcc.attribute<3>(d)->info()].push_back(m.lcc.attribute<0>(d)->info());
-  b.cellOffsets.assign(1, 0);
-  for (auto& ids : perCell) {
-    std::sort(ids.begin(), ids.end());
-    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
-    b.cellParticles.insert(b.cellParticles.end(), ids.begin(), ids.end());
-    b.cellOffsets.push_back(std::uint32_t(b.cellParticles.size()));
-  }
-  b.edges = m.edgeEnds();
-  return b;
-}
+const BodyDef& TissueMap::body() const { return impl_->body; }
 
 MapValidation TissueMap::validate() const {
   const Impl& m = *impl_;
@@ -624,6 +603,29 @@ MapValidation TissueMap::validate() const {
     s << "orbit counts: vertices " << vertexOrbits << " vs " << liveParticles << ", edges "
       << edgeOrbits << " vs " << liveEdges << ", cells " << cellOrbits << " vs " << liveCells;
     problem(s.str());
+  }
+
+  // The body's arrays, kept up to date in place by every edit, must say what the darts say.
+  v.bodyMatches = m.body.particleCount() == m.particleAlive.size() &&
+                  m.body.masses.size() == m.particleAlive.size() &&
+                  m.body.cellCount() == m.cellAlive.size() &&
+                  m.body.edges.size() == m.edgeAlive.size() &&
+                  m.body.edgeStiffness.size() == m.edgeAlive.size();
+  if (v.bodyMatches) {
+    const auto lists = m.cellParticleLists();
+    for (std::uint32_t c = 0; c < lists.size() && v.bodyMatches; ++c)
+      if (!std::equal(lists[c].begin(), lists[c].end(), m.cellBegin(c), m.cellEnd(c))) {
+        v.bodyMatches = false;
+        problem("body: the particle list of cell " + std::to_string(c) + " differs from its darts");
+      }
+    const auto ends = m.edgeEnds();
+    for (std::size_t e = 0; e < ends.size() && v.bodyMatches; ++e)
+      if (ends[e] != m.body.edges[e]) {
+        v.bodyMatches = false;
+        problem("body: the ends of edge " + std::to_string(e) + " differ from its darts");
+      }
+  } else {
+    problem("body: array sizes differ from the map's particle, cell or edge counts");
   }
 
   v.positiveVolumes = true;

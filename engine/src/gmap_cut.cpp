@@ -67,17 +67,97 @@ struct Cutter::Impl {
   std::set<std::uint32_t> pending; ///< cells the front entered but did not cross
 
   std::vector<std::uint8_t> onCut;       ///< per particle: created on a cut surface
-  std::vector<std::vector<std::uint32_t>> cellVertices; ///< cached distinct particles per cell
+  /// Particle lists of the cells this step re-derived, not yet written into the body's CSR
+  /// arrays (flushBody does that once per step; until then the body keeps the old lists,
+  /// which the step's TopologyChange needs).
+  std::unordered_map<std::uint32_t, std::vector<std::uint32_t>> rowEdits;
+  /// Edges whose ends may have changed this step (ends re-read from the darts at flush).
+  std::vector<std::uint32_t> dirtyEdges;
+  /// Sizes of the body when the step began.
+  std::uint32_t stepParticles = 0, stepCells = 0;
+
+  /// The distinct particles of cell c, sorted: this step's edit if any, else the body's row.
+  struct Verts {
+    const std::uint32_t* b = nullptr;
+    const std::uint32_t* e = nullptr;
+    const std::uint32_t* begin() const { return b; }
+    const std::uint32_t* end() const { return e; }
+    std::size_t size() const { return std::size_t(e - b); }
+    bool empty() const { return b == e; }
+  };
+  Verts cellVertices(std::uint32_t c) const {
+    const auto it = rowEdits.find(c);
+    if (it != rowEdits.end())
+      return {it->second.data(), it->second.data() + it->second.size()};
+    if (c + 1 < m.body.cellOffsets.size())
+      return {m.cellBegin(c), m.cellEnd(c)};
+    return {};
+  }
 
   Impl(TissueMap::Impl& map, const CutSettings& s) : m(map), lcc(map.lcc), settings(s) {
     h = m.cellSize;
     bucket = 2 * h;
     onCut.assign(m.rest.size(), 0);
-    cellVertices.resize(m.cellVolume.size());
-    for (std::uint32_t c = 0; c < m.cellVolume.size(); ++c) {
-      cellVertices[c] = verticesOfCell(c);
-      addCellToGrid(c);
+    for (std::uint32_t c = 0; c < m.cellVolume.size(); ++c)
+      if (m.cellAlive[c])
+        addCellToGrid(c);
+    beginStep();
+  }
+
+  void beginStep() {
+    stepParticles = std::uint32_t(m.rest.size());
+    stepCells = std::uint32_t(m.cellVolume.size());
+  }
+
+  /// Writes this step's cell lists and edge ends into the body and fills the change's
+  /// TopologyChange: sources resolved to ids from before the step, and every particle whose
+  /// cells or edges changed (old and new lists of the edited cells, new particles).
+  void flushBody(CutChange& change) {
+    TopologyChange& t = change.topology;
+    t = TopologyChange{};
+    t.oldParticleCount = stepParticles;
+    t.oldCellCount = stepCells;
+    for (std::uint32_t src : change.newParticleSource) {
+      while (src >= stepParticles)
+        src = t.newParticleSources[src - stepParticles];
+      t.newParticleSources.push_back(src);
     }
+    std::vector<std::uint32_t> cellSource(change.newCells.size());
+    for (std::size_t k = 0; k < change.newCells.size(); ++k) {
+      std::uint32_t src = change.newCellSource[k];
+      while (src >= stepCells)
+        src = cellSource[src - stepCells];
+      cellSource[k] = src;
+      t.newCells.push_back({change.newCells[k], src});
+    }
+    t.changedCells = change.changedCells;
+    t.removedCells = change.removedCells;
+    t.dissociatedFaces = change.dissociatedFaces;
+    std::vector<std::uint32_t> cells;
+    cells.reserve(rowEdits.size());
+    for (const auto& [c, list] : rowEdits)
+      cells.push_back(c);
+    std::sort(cells.begin(), cells.end());
+    std::vector<std::vector<std::uint32_t>> rows(cells.size());
+    std::vector<std::uint32_t>& touched = t.touchedParticles;
+    for (std::size_t k = 0; k < cells.size(); ++k) {
+      const std::uint32_t c = cells[k];
+      rows[k] = std::move(rowEdits[c]);
+      touched.insert(touched.end(), rows[k].begin(), rows[k].end());
+      if (c < stepCells)
+        touched.insert(touched.end(), m.cellBegin(c), m.cellEnd(c));
+    }
+    for (std::uint32_t p = stepParticles; p < m.rest.size(); ++p)
+      touched.push_back(p);
+    std::sort(touched.begin(), touched.end());
+    touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+    m.replaceCellRows(cells, rows);
+    rowEdits.clear();
+    m.body.edges.resize(m.edgeAttr.size(), {0, 0});
+    for (std::uint32_t e : dirtyEdges)
+      m.body.edges[e] = m.edgeEndsOf(e);
+    dirtyEdges.clear();
+    beginStep();
   }
 
   // ---- traversal --------------------------------------------------------------------------
@@ -108,10 +188,13 @@ struct Cutter::Impl {
 
   std::vector<Dart> cellDarts(std::uint32_t c) const { return orbit<0, 1, 2>(m.cellAttr[c]->dart()); }
 
-  std::vector<std::uint32_t> verticesOfCell(std::uint32_t c) const {
+  std::vector<std::uint32_t> verticesOfCell(std::uint32_t c, std::vector<std::uint32_t>* ioEdges = nullptr) const {
     std::vector<std::uint32_t> v;
-    for (Dart d : cellDarts(c))
+    for (Dart d : cellDarts(c)) {
       v.push_back(m.particleOf(d));
+      if (ioEdges)
+        ioEdges->push_back(m.edgeOf(d));
+    }
     std::sort(v.begin(), v.end());
     v.erase(std::unique(v.begin(), v.end()), v.end());
     return v;
@@ -153,9 +236,9 @@ struct Cutter::Impl {
 
   Eigen::Vector3d centroidOf(std::uint32_t c) const {
     Eigen::Vector3d s = Eigen::Vector3d::Zero();
-    for (std::uint32_t p : cellVertices[c])
+    for (std::uint32_t p : cellVertices(c))
       s += m.rest[p];
-    return s / double(std::max<std::size_t>(1, cellVertices[c].size()));
+    return s / double(std::max<std::size_t>(1, cellVertices(c).size()));
   }
 
   // ---- spatial indices --------------------------------------------------------------------
@@ -309,13 +392,13 @@ struct Cutter::Impl {
   // ---- embeddings -------------------------------------------------------------------------
 
   void subtractContribution(std::uint32_t c) {
-    const auto& vs = cellVertices[c];
+    const auto& vs = cellVertices(c);
     const double share = m.materials[m.cellTissue[c]].density * m.cellVolume[c] / double(vs.size());
     for (std::uint32_t p : vs)
       m.mass[p] -= share;
   }
   void addContribution(std::uint32_t c) {
-    const auto& vs = cellVertices[c];
+    const auto& vs = cellVertices(c);
     const double share = m.materials[m.cellTissue[c]].density * m.cellVolume[c] / double(vs.size());
     for (std::uint32_t p : vs)
       m.mass[p] += share;
@@ -338,6 +421,7 @@ struct Cutter::Impl {
     gm::EdgeAttr a = lcc.create_attribute<1>();
     a->info() = id;
     m.edgeStiffness.push_back(stiffness);
+    dirtyEdges.push_back(id);
     m.edgeAttr.push_back(a);
     m.edgeAlive.push_back(1);
     return id;
@@ -572,7 +656,7 @@ struct Cutter::Impl {
   /// swept triangles near the cell, split where two consecutive steps are more than one apart.
   CellState trySplitPasses(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched) {
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(INFINITY), hi = -lo;
-    for (std::uint32_t p : cellVertices[c]) {
+    for (std::uint32_t p : cellVertices(c)) {
       lo = lo.cwiseMin(m.rest[p]);
       hi = hi.cwiseMax(m.rest[p]);
     }
@@ -613,7 +697,7 @@ struct Cutter::Impl {
     const double cutTol = (settings.minEdgeFraction * 1.01 + 1e-6) * h;
     std::unordered_map<std::uint32_t, int> side; // +1, -1, 0 = on the cut
     bool anyPlus = false, anyMinus = false, anyNear = false;
-    for (std::uint32_t p : cellVertices[c]) {
+    for (std::uint32_t p : cellVertices(c)) {
       bool near = false;
       const double d = signedDistance(m.rest[p], &near);
       anyNear |= near;
@@ -847,7 +931,6 @@ struct Cutter::Impl {
     m.cellTissue.push_back(m.cellTissue[c]);
     m.cellAttr.push_back(va);
     m.cellAlive.push_back(1);
-    cellVertices.emplace_back();
     for (Dart d : orbit<0, 1, 2>(b0[0]))
       lcc.set_dart_attribute<3>(d, va);
     m.cellAttr[c]->set_dart(a0[0]);
@@ -871,10 +954,10 @@ struct Cutter::Impl {
     touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
     for (std::uint32_t c : touched) {
       const bool wasOut = std::find(subtracted.begin(), subtracted.end(), c) != subtracted.end();
-      if (!wasOut && !cellVertices[c].empty())
+      if (!wasOut && !cellVertices(c).empty())
         subtractContribution(c);
       m.cellVolume[c] = cellVolumeOf(c);
-      cellVertices[c] = verticesOfCell(c);
+      rowEdits[c] = verticesOfCell(c, &dirtyEdges);
       addContribution(c);
       if (std::find(change.newCells.begin(), change.newCells.end(), c) == change.newCells.end())
         change.changedCells.push_back(c);
@@ -928,6 +1011,7 @@ struct Cutter::Impl {
     std::sort(change.changedCells.begin(), change.changedCells.end());
     change.changedCells.erase(std::unique(change.changedCells.begin(), change.changedCells.end()),
                               change.changedCells.end());
+    flushBody(change);
     return change;
   }
 
@@ -960,23 +1044,6 @@ const std::vector<SweptTriangle>& Cutter::sweptSurface() const { return impl_->s
 std::size_t Cutter::cellCount() const { return impl_->m.cellAlive.size(); }
 bool Cutter::cellAlive(std::uint32_t c) const { return impl_->m.cellAlive[c] != 0; }
 Eigen::Vector3d Cutter::cellCentroid(std::uint32_t c) const { return impl_->centroidOf(c); }
-
-void Cutter::updateBody(BodyDef& b) const {
-  const Impl& I = *impl_;
-  const TissueMap::Impl& m = I.m;
-  b.restPositions = m.rest;
-  b.masses = m.mass;
-  b.cellVolumes = m.cellVolume;
-  b.cellTissue = m.cellTissue;
-  b.edgeStiffness = m.edgeStiffness;
-  b.cellOffsets.assign(1, 0);
-  b.cellParticles.clear();
-  for (const auto& vs : I.cellVertices) {
-    b.cellParticles.insert(b.cellParticles.end(), vs.begin(), vs.end());
-    b.cellOffsets.push_back(std::uint32_t(b.cellParticles.size()));
-  }
-  b.edges = m.edgeEnds();
-}
 
 std::vector<int> Cutter::pieceOfCells() const {
   const Impl& I = *impl_;
@@ -1042,7 +1109,7 @@ CutChange Cutter::exciseCells(const std::vector<std::uint32_t>& cells) {
     doomed.insert(doomed.end(), darts.begin(), darts.end());
     I.m.cellAlive[c] = 0;
     I.m.cellVolume[c] = 0;
-    I.cellVertices[c].clear();
+    I.rowEdits[c].clear();
     change.removedCells.push_back(c);
   }
   for (gm::Dart d : doomed) {
@@ -1063,9 +1130,18 @@ CutChange Cutter::exciseCells(const std::vector<std::uint32_t>& cells) {
     if (!I.m.edgeAlive[e]) {
       I.m.edgeAttr[e] = gm::EdgeAttr{};
       I.m.edgeStiffness[e] = 0;
+      I.dirtyEdges.push_back(std::uint32_t(e));
     }
   for (std::uint32_t c : removed)
     I.m.cellAttr[c] = gm::VolumeAttr{};
+  std::sort(change.changedCells.begin(), change.changedCells.end());
+  change.changedCells.erase(std::unique(change.changedCells.begin(), change.changedCells.end()),
+                            change.changedCells.end());
+  // A removed cell is not a changed one.
+  change.changedCells.erase(std::remove_if(change.changedCells.begin(), change.changedCells.end(),
+                                           [&](std::uint32_t c) { return removed.count(c) > 0; }),
+                            change.changedCells.end());
+  I.flushBody(change);
   return change;
 }
 

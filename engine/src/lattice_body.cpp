@@ -114,7 +114,10 @@ BodyDef cutBodyAlongPlane(const BodyDef& body, const Eigen::Vector3d& point,
       (positive[c] ? usedPos : usedNeg)[body.cellParticles[k]] = 1;
   BodyDef out = body;
   TopologyChange change;
-  std::vector<std::uint32_t> copyOf(np, TopologyChange::kRemovedCell);
+  constexpr std::uint32_t kNoCopy = 0xffffffffu;
+  change.oldParticleCount = static_cast<std::uint32_t>(np);
+  change.oldCellCount = static_cast<std::uint32_t>(nc);
+  std::vector<std::uint32_t> copyOf(np, kNoCopy);
   for (std::size_t p = 0; p < np; ++p)
     if (usedNeg[p] && usedPos[p]) {
       copyOf[p] = static_cast<std::uint32_t>(out.restPositions.size());
@@ -127,13 +130,23 @@ BodyDef cutBodyAlongPlane(const BodyDef& body, const Eigen::Vector3d& point,
     bool changed = false;
     for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k) {
       const std::uint32_t p = body.cellParticles[k];
-      if (copyOf[p] != TopologyChange::kRemovedCell) {
+      if (copyOf[p] != kNoCopy) {
         out.cellParticles[k] = copyOf[p];
         changed = true;
       }
     }
-    if (changed) change.changedCells.push_back(static_cast<std::uint32_t>(c));
+    if (changed) {
+      change.changedCells.push_back(static_cast<std::uint32_t>(c));
+      for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k) {
+        change.touchedParticles.push_back(body.cellParticles[k]);
+        change.touchedParticles.push_back(out.cellParticles[k]);
+      }
+    }
   }
+  std::sort(change.touchedParticles.begin(), change.touchedParticles.end());
+  change.touchedParticles.erase(std::unique(change.touchedParticles.begin(), change.touchedParticles.end()),
+                                change.touchedParticles.end());
+  change.dissociatedFaces = change.changedCells.empty() ? 0 : 1;
   // Rebuild edges: an old edge survives on each side that has a cell holding both ends.
   std::vector<std::vector<std::uint32_t>> cellsOf(np);
   for (std::size_t c = 0; c < nc; ++c)
@@ -153,8 +166,8 @@ BodyDef cutBodyAlongPlane(const BodyDef& body, const Eigen::Vector3d& point,
       out.edgeStiffness.push_back(stiff);
     }
     if (side[1]) {
-      const std::uint32_t a2 = copyOf[a] != TopologyChange::kRemovedCell ? copyOf[a] : a;
-      const std::uint32_t c2 = copyOf[c] != TopologyChange::kRemovedCell ? copyOf[c] : c;
+      const std::uint32_t a2 = copyOf[a] != kNoCopy ? copyOf[a] : a;
+      const std::uint32_t c2 = copyOf[c] != kNoCopy ? copyOf[c] : c;
       out.edges.push_back({a2, c2});
       out.edgeStiffness.push_back(stiff);
     }

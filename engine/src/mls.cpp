@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Eigenvalues>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+
+#include "csr_patch.h"
 
 namespace incise::engine {
 
@@ -24,7 +27,39 @@ Eigen::Matrix3d pseudoInverseSymmetric(const Eigen::Matrix3d& a, double ratio, i
   return es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
 }
 
-MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) {
+namespace {
+
+/// One particle's MLS row: sorts its neighbours (so sums run in a fixed order whatever the
+/// edge order), then the weighted offsets, the moment's pseudo-inverse and null projector.
+/// @return whether the moment needed a clamp
+bool computeRow(const BodyDef& body, const MlsOptions& options, std::size_t i, std::uint32_t* nb,
+                std::uint32_t* nbEnd, Eigen::Vector3d* outWeightedU, Eigen::Matrix3d& outInv,
+                Eigen::Matrix3d& outNull) {
+  std::sort(nb, nbEnd);
+  outInv.setZero();
+  outNull.setZero();
+  double hmax = 0.0;
+  for (const std::uint32_t* t = nb; t != nbEnd; ++t)
+    hmax = std::max(hmax, (body.restPositions[*t] - body.restPositions[i]).norm());
+  const double h2 = std::pow(options.kernelScale * hmax, 2);
+  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+  for (const std::uint32_t* t = nb; t != nbEnd; ++t) {
+    const Eigen::Vector3d u = body.restPositions[*t] - body.restPositions[i];
+    const double s = h2 > 0.0 ? 1.0 - u.squaredNorm() / h2 : 0.0;
+    const double w = s > 0.0 ? s * s * s : 0.0;
+    outWeightedU[t - nb] = w * u;
+    a += w * u * u.transpose();
+  }
+  if (nb == nbEnd) return false;
+  int clamped = 0;
+  outInv = pseudoInverseSymmetric(a, options.clampRatio, &clamped);
+  if (clamped > 0) outNull = Eigen::Matrix3d::Identity() - a * outInv;
+  return clamped > 0;
+}
+
+} // namespace
+
+MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) : options_(options) {
   const std::size_t np = body.particleCount();
   std::vector<std::uint32_t> count(np + 1, 0);
   for (const auto& e : body.edges) {
@@ -42,31 +77,45 @@ MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) {
   weightedU_.assign(neighbours_.size(), Eigen::Vector3d::Zero());
   invMoment_.assign(np, Eigen::Matrix3d::Zero());
   nullProjector_.assign(np, Eigen::Matrix3d::Zero());
-  std::vector<std::uint8_t> clampedFlag(np, 0);
+  clampedFlag_.assign(np, 0);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 512), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i != range.end(); ++i) {
-      // Sort each row so sums run in a fixed order whatever the edge order.
-      std::sort(neighbours_.begin() + offsets_[i], neighbours_.begin() + offsets_[i + 1]);
-      double hmax = 0.0;
-      for (std::uint32_t t = offsets_[i]; t < offsets_[i + 1]; ++t)
-        hmax = std::max(hmax, (body.restPositions[neighbours_[t]] - body.restPositions[i]).norm());
-      const double h2 = std::pow(options.kernelScale * hmax, 2);
-      Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
-      for (std::uint32_t t = offsets_[i]; t < offsets_[i + 1]; ++t) {
-        const Eigen::Vector3d u = body.restPositions[neighbours_[t]] - body.restPositions[i];
-        const double s = h2 > 0.0 ? 1.0 - u.squaredNorm() / h2 : 0.0;
-        const double w = s > 0.0 ? s * s * s : 0.0;
-        weightedU_[t] = w * u;
-        a += w * u * u.transpose();
-      }
-      if (offsets_[i + 1] == offsets_[i]) continue;
-      int clamped = 0;
-      invMoment_[i] = pseudoInverseSymmetric(a, options.clampRatio, &clamped);
-      clampedFlag[i] = clamped > 0 ? 1 : 0;
-      if (clamped > 0) nullProjector_[i] = Eigen::Matrix3d::Identity() - a * invMoment_[i];
+    for (std::size_t i = range.begin(); i != range.end(); ++i)
+      clampedFlag_[i] = computeRow(body, options_, i, neighbours_.data() + offsets_[i],
+                                   neighbours_.data() + offsets_[i + 1], weightedU_.data() + offsets_[i],
+                                   invMoment_[i], nullProjector_[i]);
+  });
+  for (std::uint8_t f : clampedFlag_) clamped_ += f;
+}
+
+void MlsModel::update(const BodyDef& body, const std::vector<std::uint32_t>& particles) {
+  const std::size_t np = body.particleCount();
+  // The touched rows' neighbours, from one scan of the edge list (edge order, as the full
+  // build; each row is sorted afterwards anyway).
+  std::vector<std::uint32_t>& rowOf = rowScratch_;
+  rowOf.assign(np, std::numeric_limits<std::uint32_t>::max());
+  for (std::size_t k = 0; k < particles.size(); ++k) rowOf[particles[k]] = static_cast<std::uint32_t>(k);
+  std::vector<std::vector<std::uint32_t>> rows(particles.size());
+  for (const auto& e : body.edges) {
+    if (rowOf[e[0]] != std::numeric_limits<std::uint32_t>::max()) rows[rowOf[e[0]]].push_back(e[1]);
+    if (rowOf[e[1]] != std::numeric_limits<std::uint32_t>::max()) rows[rowOf[e[1]]].push_back(e[0]);
+  }
+  invMoment_.resize(np, Eigen::Matrix3d::Zero());
+  nullProjector_.resize(np, Eigen::Matrix3d::Zero());
+  clampedFlag_.resize(np, 0);
+  std::vector<std::vector<Eigen::Vector3d>> rowU(particles.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, particles.size(), 64), [&](const auto& range) {
+    for (std::size_t k = range.begin(); k != range.end(); ++k) {
+      const std::uint32_t i = particles[k];
+      rowU[k].assign(rows[k].size(), Eigen::Vector3d::Zero());
+      clampedFlag_[i] = computeRow(body, options_, i, rows[k].data(), rows[k].data() + rows[k].size(),
+                                   rowU[k].data(), invMoment_[i], nullProjector_[i]);
     }
   });
-  for (std::uint8_t f : clampedFlag) clamped_ += f;
+  spareOffsets_[1] = offsets_;
+  detail::patchCsr(np, particles, rows, offsets_, neighbours_, spareOffsets_[0], spareNeighbours_);
+  detail::patchCsr(np, particles, rowU, spareOffsets_[1], weightedU_, spareOffsets_[2], spareU_);
+  clamped_ = 0;
+  for (std::uint8_t f : clampedFlag_) clamped_ += f;
 }
 
 void MlsModel::deformationGradients(const std::vector<Eigen::Vector3d>& positions,

@@ -121,18 +121,19 @@ void validateOptions(const SolverOptions& o) {
 } // namespace
 
 Solver::Solver(const BodyDef& body, const SolverOptions& options)
-    : body_(body), options_(options) {
+    : body_(&body), materials_(body.materials), options_(options) {
   validateOptions(options_);
-  validateBody(body_);
-  graph_ = buildCellGraph(body_);
-  fitMass_ = body_.masses;
-  const ClusterLayout layout = seedClusters(body_, graph_, options_.clusters);
+  validateBody(*body_);
+  graph_ = buildCellGraph(*body_);
+  particleCells_ = particleCellIncidence(*body_);
+  fitMass_ = body_->masses;
+  const ClusterLayout layout = seedClusters(*body_, graph_, options_.clusters);
   radius_ = layout.radius;
   buildClustersFromLayout(layout);
-  mls_ = MlsModel(body_, options_.mls);
-  counters_.pseudoInverseClamps += mls_.clampedParticles();
-  const std::size_t np = body_.particleCount();
-  x_ = body_.restPositions;
+  mls_ = MlsModel(*body_, options_.mls);
+  countNewMlsClamps(nullptr);
+  const std::size_t np = body_->particleCount();
+  x_ = body_->restPositions;
   v_.assign(np, Eigen::Vector3d::Zero());
   lastGood_ = x_;
   pinnedFlag_.assign(np, 0);
@@ -143,16 +144,16 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
 
 void Solver::computeDerived() {
   anyPlastic_ = false;
-  for (const auto& m : body_.materials) anyPlastic_ = anyPlastic_ || m.plastic();
+  for (const auto& m : materials_) anyPlastic_ = anyPlastic_ || m.plastic();
   if (options_.speedLimit > 0.0) {
     speedLimit_ = options_.speedLimit;
   } else {
-    Eigen::Vector3d lo = body_.restPositions[0], hi = lo;
-    for (const auto& r : body_.restPositions) {
+    Eigen::Vector3d lo = body_->restPositions[0], hi = lo;
+    for (const auto& r : body_->restPositions) {
       lo = lo.cwiseMin(r);
       hi = hi.cwiseMax(r);
     }
-    const double diag = std::max((hi - lo).norm(), characteristicCellSize(body_));
+    const double diag = std::max((hi - lo).norm(), characteristicCellSize(*body_));
     // A safety net against blow-ups, not a physical limit: well above what a falling piece
     // reaches in a few seconds, and no slower than crossing the whole body in one substep.
     speedLimit_ = std::max(diag / (options_.dt / options_.substeps), 2.0e4);
@@ -166,8 +167,8 @@ void Solver::buildClustersFromLayout(const ClusterLayout& layout) {
     Cluster c;
     c.cells = layout.cells[k];
     c.seedCell = layout.seedCell[k];
-    c.tissue = body_.cellTissue[c.seedCell];
-    finishCluster(c, [&](std::uint32_t p) { return body_.restPositions[p]; });
+    c.tissue = body_->cellTissue[c.seedCell];
+    finishCluster(c, [&](std::uint32_t p) { return body_->restPositions[p]; });
     clusters_.push_back(std::move(c));
   }
   std::vector<std::uint8_t> candidate(clusters_.size(), 1);
@@ -183,7 +184,7 @@ void Solver::buildClustersFromLayout(const ClusterLayout& layout) {
 }
 
 void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::uint32_t)>& restOf) {
-  c.particles = cellsParticles(body_, c.cells);
+  c.particles = cellsParticles(*body_, c.cells);
   const std::size_t n = c.particles.size();
   c.restPos.resize(n);
   c.q.resize(n);
@@ -197,7 +198,7 @@ void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::
   }
   if (c.mass > 0.0) centre /= c.mass;
   c.restCentre = centre;
-  const double shrink = 1.0 - body_.materials[c.tissue].prestrain;
+  const double shrink = 1.0 - materials_[c.tissue].prestrain;
   Eigen::Matrix3d aqq = Eigen::Matrix3d::Zero();
   c.sumMq.setZero();
   for (std::size_t k = 0; k < n; ++k) {
@@ -213,25 +214,35 @@ void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::
 }
 
 std::size_t Solver::mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
-                                          std::size_t* outDropped) {
-  // particle -> first non-degenerate cluster holding it (lowest index: deterministic)
-  const std::size_t np = body_.particleCount();
-  std::vector<std::uint32_t> owner(np, std::numeric_limits<std::uint32_t>::max());
-  for (std::size_t c = 0; c < clusters_.size(); ++c) {
-    if (clusters_[c].degenerate) continue;
-    for (std::uint32_t p : clusters_[c].particles)
-      if (owner[p] == std::numeric_limits<std::uint32_t>::max()) owner[p] = static_cast<std::uint32_t>(c);
-  }
+                                          std::size_t* outDropped,
+                                          const std::function<std::uint32_t(std::uint32_t)>* ownerOf,
+                                          std::vector<std::uint8_t>* outRefinished,
+                                          std::vector<std::uint8_t>* outRemoved) {
   std::size_t merged = 0, dropped = 0;
   std::vector<std::uint8_t> remove(clusters_.size(), 0);
   std::vector<std::uint8_t> refinish(clusters_.size(), 0);
+  bool anyDegenerate = false;
+  for (std::size_t c = 0; c < clusters_.size() && c < candidate.size(); ++c)
+    anyDegenerate = anyDegenerate || (candidate[c] && clusters_[c].degenerate);
+  // particle -> first non-degenerate cluster holding it (lowest index: deterministic); built
+  // over every cluster only when no cheaper lookup is given.
+  std::vector<std::uint32_t> ownerTable;
+  if (anyDegenerate && !ownerOf) {
+    ownerTable.assign(body_->particleCount(), std::numeric_limits<std::uint32_t>::max());
+    for (std::size_t c = 0; c < clusters_.size(); ++c) {
+      if (clusters_[c].degenerate) continue;
+      for (std::uint32_t p : clusters_[c].particles)
+        if (ownerTable[p] == std::numeric_limits<std::uint32_t>::max()) ownerTable[p] = static_cast<std::uint32_t>(c);
+    }
+  }
+  auto owner = [&](std::uint32_t p) { return ownerOf ? (*ownerOf)(p) : ownerTable[p]; };
   for (std::size_t c = 0; c < clusters_.size(); ++c) {
     if (c >= candidate.size() || !candidate[c] || !clusters_[c].degenerate) continue;
     // The neighbour: the lowest-index non-degenerate cluster of the same tissue sharing a
     // particle with the piece (shared particle => adjacent cells => still connected).
     std::uint32_t target = std::numeric_limits<std::uint32_t>::max();
     for (std::uint32_t p : clusters_[c].particles) {
-      const std::uint32_t o = owner[p];
+      const std::uint32_t o = owner(p);
       if (o != std::numeric_limits<std::uint32_t>::max() && !remove[o] &&
           clusters_[o].tissue == clusters_[c].tissue)
         target = std::min(target, o);
@@ -272,20 +283,24 @@ std::size_t Solver::mergeOrDropDegenerate(const std::vector<std::uint8_t>& candi
     finishCluster(cl, [&](std::uint32_t p) {
       auto it = std::lower_bound(oldParticles.begin(), oldParticles.end(), p);
       if (it != oldParticles.end() && *it == p) return oldRest[it - oldParticles.begin()];
-      return body_.restPositions[p];
+      return body_->restPositions[p];
     });
   }
-  std::vector<Cluster> kept;
-  kept.reserve(clusters_.size());
-  for (std::size_t c = 0; c < clusters_.size(); ++c)
-    if (!remove[c]) kept.push_back(std::move(clusters_[c]));
-  clusters_ = std::move(kept);
+  if (outRefinished) *outRefinished = refinish;
+  if (outRemoved) *outRemoved = remove;
+  if (merged + dropped > 0) {
+    std::vector<Cluster> kept;
+    kept.reserve(clusters_.size());
+    for (std::size_t c = 0; c < clusters_.size(); ++c)
+      if (!remove[c]) kept.push_back(std::move(clusters_[c]));
+    clusters_ = std::move(kept);
+  }
   if (outDropped) *outDropped = dropped;
   return merged;
 }
 
 void Solver::rebuildMemberships() {
-  const std::size_t np = body_.particleCount(), nc = clusters_.size();
+  const std::size_t np = body_->particleCount(), nc = clusters_.size();
   // Blocks of particle ids are filled in parallel; inside a block, clusters are visited in
   // index order, so every particle's list comes out sorted by cluster id whatever the thread
   // count (that order fixes the order of its goal sums). Clusters are compact in space and
@@ -358,7 +373,7 @@ std::size_t Solver::passesPerStep() const {
 // Pins, state, materials
 
 void Solver::setPinned(const std::vector<std::uint32_t>& particles) {
-  const std::size_t np = body_.particleCount();
+  const std::size_t np = body_->particleCount();
   std::vector<std::uint32_t> ids = particles;
   std::sort(ids.begin(), ids.end());
   for (std::size_t k = 0; k < ids.size(); ++k) {
@@ -387,10 +402,10 @@ void Solver::updateFitMasses(const std::vector<std::uint8_t>& previousPinned) {
   // Pinned particles weigh pinnedMassScale times their mass in the fits, so a cluster holding
   // pins follows them (the limit of an infinitely heavy particle) instead of the pins being
   // a minority vote in its rigid fit.
-  const std::size_t np = body_.particleCount();
+  const std::size_t np = body_->particleCount();
   fitMass_.resize(np);
   for (std::size_t p = 0; p < np; ++p)
-    fitMass_[p] = body_.masses[p] * (pinnedFlag_[p] ? options_.pinnedMassScale : 1.0);
+    fitMass_[p] = body_->masses[p] * (pinnedFlag_[p] ? options_.pinnedMassScale : 1.0);
   bool any = false;
   for (auto& c : clusters_) {
     bool changed = false;
@@ -419,12 +434,12 @@ void Solver::setPinnedTargets(const std::vector<Eigen::Vector3d>& targets) {
 void Solver::setPinCallback(PinCallback callback) { pinCallback_ = std::move(callback); }
 
 void Solver::setMaterial(std::size_t tissue, const Material& material) {
-  if (tissue >= body_.materials.size())
+  if (tissue >= materials_.size())
     throw InputError("setMaterial: tissue " + std::to_string(tissue) + " does not exist (" +
-                     std::to_string(body_.materials.size()) + " materials)");
+                     std::to_string(materials_.size()) + " materials)");
   validateMaterial(material, tissue);
-  const bool prestrainChanged = material.prestrain != body_.materials[tissue].prestrain;
-  body_.materials[tissue] = material;
+  const bool prestrainChanged = material.prestrain != materials_[tissue].prestrain;
+  materials_[tissue] = material;
   if (prestrainChanged)
     for (auto& c : clusters_)
       if (c.tissue == tissue) {
@@ -500,7 +515,7 @@ void Solver::fitClusters() {
       Pose& pose = poses_[ci];
       pose.T = c.T;
       pose.xc = c.xc;
-      pose.alpha = c.fitOk ? body_.materials[c.tissue].stiffness : 0.0;
+      pose.alpha = c.fitOk ? materials_[c.tissue].stiffness : 0.0;
     }
   });
 }
@@ -524,11 +539,11 @@ void Solver::applyGoals() {
 
 void Solver::damp(double h) {
   bool any = false;
-  for (const auto& m : body_.materials) any = any || m.damping > 0.0;
+  for (const auto& m : materials_) any = any || m.damping > 0.0;
   if (!any) return;
-  std::vector<double> factor(body_.materials.size());
+  std::vector<double> factor(materials_.size());
   for (std::size_t t = 0; t < factor.size(); ++t)
-    factor[t] = 1.0 - std::pow(1.0 - body_.materials[t].damping, h / options_.dampingReferenceDt);
+    factor[t] = 1.0 - std::pow(1.0 - materials_[t].damping, h / options_.dampingReferenceDt);
   // Rigid velocity of each cluster: linear and angular momentum about its centre.
   poses_.resize(clusters_.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
@@ -591,7 +606,7 @@ void Solver::plasticity() {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 8), [&](const auto& r) {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       Cluster& c = clusters_[ci];
-      const Material& mat = body_.materials[c.tissue];
+      const Material& mat = materials_[c.tissue];
       if (!mat.plastic() || !c.fitOk) continue;
       const Eigen::Vector3d s = c.sigma;
       // Inverted or crushed clusters give no meaningful volume-preserving part.
@@ -786,7 +801,7 @@ double Solver::kineticEnergy() const {
                    x_.size(), 4096,
                    [&](std::size_t b, std::size_t e) {
                      double s = 0.0;
-                     for (std::size_t p = b; p < e; ++p) s += body_.masses[p] * v_[p].squaredNorm();
+                     for (std::size_t p = b; p < e; ++p) s += body_->masses[p] * v_[p].squaredNorm();
                      return s;
                    },
                    [](double a, double b) { return a + b; });
@@ -798,7 +813,7 @@ double Solver::potentialEnergy() const {
       x_.size(), 4096,
       [&](std::size_t b, std::size_t e) {
         double s = 0.0;
-        for (std::size_t p = b; p < e; ++p) s -= body_.masses[p] * g.dot(x_[p]);
+        for (std::size_t p = b; p < e; ++p) s -= body_->masses[p] * g.dot(x_[p]);
         return s;
       },
       [](double a, double b) { return a + b; });

@@ -19,6 +19,7 @@
 #include "incise/base/error.h"
 #include "incise/engine/cutter.h"
 #include "incise/engine/mesh_io.h"
+#include "incise/engine/simulation.h"
 #include "incise/engine/solver.h"
 #include "incise/engine/tissue_map.h"
 #include "incise/scenarios/scoring.h"
@@ -301,23 +302,17 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   engine::MeshOptions mo;
   mo.iso = sc.surfaceIso();
   mo.materials = sc.materials();
-  engine::TissueMap map = engine::TissueMap::fromLattice(view, mo);
+  engine::TissueMap meshed = engine::TissueMap::fromLattice(view, mo);
   plan.ms["mesh"] = msSince(t0);
-  const double mass0 = map.totalMass();
-  const engine::SurfaceMesh surface0 = map.boundary();
+  const double mass0 = meshed.totalMass();
+  const engine::SurfaceMesh surface0 = meshed.boundary();
 
-  engine::CutSettings cs;
-  cs.mode = sc.cut.mode == CutDef::Mode::Snap ? engine::CutMode::Snap : engine::CutMode::Split;
-  engine::Cutter cutter(map, cs);
+  engine::SimulationOptions simOptions;
+  simOptions.cut.mode = sc.cut.mode == CutDef::Mode::Snap ? engine::CutMode::Snap : engine::CutMode::Split;
 
   // ---- physics ----------------------------------------------------------------------------
-  std::unique_ptr<engine::Solver> solver;
-  engine::BodyDef body;
-  std::vector<std::uint32_t> pinned;
-  std::vector<std::size_t> pinRegionOf;
+  t0 = Clock::now();
   if (sc.hasPhysics()) {
-    t0 = Clock::now();
-    body = map.body();
     engine::SolverOptions so;
     so.dt = sc.simulation.dt;
     so.substeps = sc.simulation.substeps;
@@ -325,7 +320,14 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
     so.gravity = sc.simulation.gravity;
     so.clusters.count = std::size_t(std::max(0, sc.simulation.physics->clusters));
     so.clusters.radius = sc.simulation.physics->clusterRadiusMm;
-    solver = std::make_unique<engine::Solver>(body, so);
+    simOptions.physics = so;
+  }
+  engine::Simulation sim(std::move(meshed), simOptions);
+  const engine::TissueMap& map = sim.map();
+  const engine::Cutter& cutter = sim.cutter();
+  const engine::Solver* solver = sim.solver();
+  if (solver) {
+    const engine::BodyDef& body = map.body();
     std::map<std::uint32_t, std::size_t> region;
     for (std::size_t r = 0; r < sc.simulation.physics->pins.size(); ++r)
       for (std::uint32_t p : pinnedParticles(sc.simulation.physics->pins[r], body))
@@ -341,18 +343,13 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
         warnings.push_back(sc.sourceName + ": simulation.physics.pins[" + std::to_string(r) +
                            "] holds no particle of the cropped body");
     }
-    for (const auto& [p, r] : region) {
-      pinned.push_back(p);
-      pinRegionOf.push_back(r);
-    }
-    solver->setPinned(pinned);
     const auto& pins = sc.simulation.physics->pins;
-    const engine::BodyDef* bodyPtr = &body;
-    solver->setPinCallback([&pins, &pinned, &pinRegionOf, bodyPtr](double t, std::vector<Eigen::Vector3d>& targets) {
-      targets.resize(pinned.size());
-      for (std::size_t i = 0; i < pinned.size(); ++i)
-        targets[i] = bodyPtr->restPositions[pinned[i]] + pins[pinRegionOf[i]].offsetAt(t);
-    });
+    std::vector<engine::PinGroup> groups(pins.size());
+    for (std::size_t r = 0; r < pins.size(); ++r)
+      groups[r].offset = [&pins, r](double t) { return pins[r].offsetAt(t); };
+    for (const auto& [p, r] : region)
+      groups[r].particles.push_back(p);
+    sim.setPins(std::move(groups));
     for (const auto& w : solver->warnings())
       warnings.push_back("physics: " + w);
     plan.ms["physics_setup"] = msSince(t0);
@@ -421,16 +418,24 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   for (int s = 0; s < steps && unstable.empty(); ++s) {
     const auto s0 = Clock::now();
     const double ta = s * dt, tb = (s + 1) * dt;
-    if (hasCut) {
-      const auto c0 = Clock::now();
-      std::vector<engine::SweptTriangle> tris;
+    const auto c0 = Clock::now();
+    std::vector<engine::SweptTriangle> tris;
+    if (hasCut)
       for (const auto& ins : sc.instruments)
         for (const EdgeQuad& q : ins.trajectory.sweep(ta, tb, 0.5 * h)) {
           tris.push_back({q.corners[0], q.corners[1], q.corners[2]});
           tris.push_back({q.corners[0], q.corners[2], q.corners[3]});
         }
-      const engine::CutChange ch = cutter.cut(tris);
-      cutMs += msSince(c0);
+    cutMs += msSince(c0);
+    // Cut, topology change and physics, in that order.
+    const engine::StepResult sr = sim.step(tb, tris);
+    cutMs += sr.cutMs;
+    bodyMs += sr.topologyMs;
+    physicsMs += sr.physicsMs;
+    if (!sr.unstable.empty())
+      unstable = sr.unstable;
+    if (hasCut) {
+      const engine::CutChange& ch = sr.cut;
       splitCells += ch.splitCells;
       dissociated += ch.dissociatedFaces;
       skipped += ch.skippedCells;
@@ -446,34 +451,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
           for (std::uint32_t c : *list)
             if (sc.tissues[tissueOf[c]].noGo && !noGoFirst.count(tissueOf[c]))
               noGoFirst[tissueOf[c]] = tb;
-        if (solver) {
-          const auto b0 = Clock::now();
-          const std::size_t oldCount = body.particleCount();
-          cutter.updateBody(body);
-          engine::TopologyChange tc;
-          // A particle split off one created in this same cut starts where that one's source is.
-          for (std::uint32_t src : ch.newParticleSource) {
-            while (src >= oldCount)
-              src = tc.newParticleSources[src - oldCount];
-            tc.newParticleSources.push_back(src);
-          }
-          tc.changedCells = ch.changedCells;
-          tc.removedCells = ch.removedCells;
-          for (std::size_t k = 0; k < ch.newCells.size(); ++k)
-            tc.newCells.push_back({ch.newCells[k], ch.newCellSource[k]});
-          solver->applyTopologyChange(body, tc);
-          bodyMs += msSince(b0);
-        }
       }
-    }
-    if (solver) {
-      const auto p0 = Clock::now();
-      try {
-        solver->step();
-      } catch (const UnstableError& e) {
-        unstable = e.what();
-      }
-      physicsMs += msSince(p0);
     }
     stepMs.push_back(msSince(s0));
     if (renderer && unstable.empty() && ((s + 1) % sc.render->everySteps == 0 || s + 1 == steps))
@@ -538,7 +516,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
         doomed.push_back(c);
         removedVolume += cellVolume[c];
       }
-    const engine::CutChange ch = cutter.exciseCells(doomed);
+    const engine::CutChange ch = sim.excise(doomed);
     report["excision"] = {{"removed_cells", ch.removedCells.size()}, {"removed_volume_mm3", removedVolume}};
     if (doomed.empty())
       warnings.push_back("cut.excise: no piece inside the region was cut free, so nothing was removed");

@@ -73,14 +73,15 @@ Run runPad(const Pad& pad, int iterations, int substeps) {
   o.clusters.radius = 12.0;
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
-  Solver s(pad.body, o);
+  BodyDef body = pad.body; // this run's copy: the cut below edits it in place
+  Solver s(body, o);
   s.setPinned(pad.pins);
   for (int i = 0; i < kSteps; ++i) {
     if (i == kSteps / 2) {
       incise::engine::TopologyChange change;
-      const BodyDef cut = incise::engine::cutBodyAlongPlane(s.body(), Eigen::Vector3d::Zero(),
+      body = incise::engine::cutBodyAlongPlane(s.body(), Eigen::Vector3d::Zero(),
                                                             Eigen::Vector3d::UnitY(), &change);
-      s.applyTopologyChange(cut, change);
+      s.applyTopologyChange(change);
     }
     s.step();
   }

@@ -86,7 +86,8 @@ TEST(Solver, SofterTissueSagsMore) {
   auto sag = [](double stiffness) {
     Material m;
     m.stiffness = stiffness;
-    Solver s(makeLatticeBody(kBar, 1.0, m));
+    BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
+    Solver s(sBody);
     s.setPinned(leftFace(kBar));
     for (int i = 0; i < 60; ++i) s.step();
     return tipSag(s, kBar);
@@ -172,19 +173,22 @@ TEST(Solver, MaterialsOutOfRangeAreInputErrorsNamingTheField) {
 TEST(Solver, ClusterRadiusBelowACellIsAnInputError) {
   SolverOptions o;
   o.clusters.radius = 0.5;
-  EXPECT_THROW(Solver(makeLatticeBody({3, 3, 3}, 1.0), o), InputError);
+  const BodyDef body = makeLatticeBody({3, 3, 3}, 1.0);
+  EXPECT_THROW(Solver(body, o), InputError);
 }
 
 TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
   Material m;
-  Solver elastic(makeLatticeBody(kBar, 1.0, m));
+  BodyDef elasticBody = makeLatticeBody(kBar, 1.0, m);
+  Solver elastic(elasticBody);
   elastic.setPinned(leftFace(kBar));
   elastic.step();
   EXPECT_FALSE(elastic.counters().plasticStageRan);
   m.creep = 0.5;
   m.yield = 0.01;
   m.stiffness = 0.05;
-  Solver plastic(makeLatticeBody(kBar, 1.0, m));
+  BodyDef plasticBody = makeLatticeBody(kBar, 1.0, m);
+  Solver plastic(plasticBody);
   plastic.setPinned(leftFace(kBar));
   for (int i = 0; i < 60; ++i) plastic.step();
   EXPECT_TRUE(plastic.counters().plasticStageRan);
@@ -227,14 +231,14 @@ TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
 TEST(Solver, PrestrainMakesACutGape) {
   Material m;
   m.prestrain = 0.2;
-  const BodyDef body = makeLatticeBody({8, 2, 1}, 1.0, m);
+  BodyDef body = makeLatticeBody({8, 2, 1}, 1.0, m);
   SolverOptions o = noGravity();
   Solver s(body, o);
   s.setPinned(bothEnds({8, 2, 1}));
   for (int i = 0; i < 30; ++i) s.step();
   TopologyChange change;
-  const BodyDef cut = cutBodyAlongPlane(s.body(), {4, 0, 0}, {1, 0, 0}, &change);
-  s.applyTopologyChange(cut, change);
+  body = cutBodyAlongPlane(s.body(), {4, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(change);
   EXPECT_GT(s.lastTopologyStats().clustersSplit, 0u);
   for (int i = 0; i < 60; ++i) s.step();
   double gap = 0.0;
@@ -246,7 +250,7 @@ TEST(Solver, PrestrainMakesACutGape) {
 }
 
 TEST(Solver, TopologyChangeSplitsClustersAlongTheCut) {
-  const BodyDef body = makeLatticeBody({8, 3, 3}, 1.0);
+  BodyDef body = makeLatticeBody({8, 3, 3}, 1.0);
   SolverOptions o;
   o.clusters.radius = 3.0;
   Solver s(body, o);
@@ -254,14 +258,14 @@ TEST(Solver, TopologyChangeSplitsClustersAlongTheCut) {
   s.step();
   const std::size_t before = s.clusterCount();
   TopologyChange change;
-  const BodyDef cut = cutBodyAlongPlane(s.body(), {4, 0, 0}, {1, 0, 0}, &change);
-  s.applyTopologyChange(cut, change);
+  body = cutBodyAlongPlane(s.body(), {4, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(change);
   const auto& st = s.lastTopologyStats();
   EXPECT_GT(st.clustersTouched, 0u);
   EXPECT_GT(st.clustersSplit, 0u);
   EXPECT_EQ(s.clusterCount(), before + st.clustersSplit - st.piecesMerged - st.piecesDropped);
-  EXPECT_EQ(s.positions().size(), cut.particleCount());
-  const auto centroids = cellCentroids(cut);
+  EXPECT_EQ(s.positions().size(), body.particleCount());
+  const auto centroids = cellCentroids(body);
   for (std::size_t c = 0; c < s.clusterCount(); ++c) {
     std::set<bool> sides;
     for (std::uint32_t cell : s.clusterCells(c)) sides.insert(centroids[cell].x() > 4.0);
@@ -269,7 +273,7 @@ TEST(Solver, TopologyChangeSplitsClustersAlongTheCut) {
   }
   // Copies start where their sources are.
   for (std::size_t k = 0; k < change.newParticleSources.size(); ++k)
-    EXPECT_EQ(s.positions()[body.particleCount() + k], s.positions()[change.newParticleSources[k]]);
+    EXPECT_EQ(s.positions()[change.oldParticleCount + k], s.positions()[change.newParticleSources[k]]);
   for (int i = 0; i < 30; ++i) s.step();
   EXPECT_EQ(s.counters().nanCount, 0u);
 }
@@ -295,7 +299,8 @@ TEST(Solver, ReclusteringReplacesIllConditionedClusters) {
   SolverOptions o;
   o.reclusterCondition = 1.2;
   o.reclusterFadeSteps = 5;
-  Solver s(makeLatticeBody(kBar, 1.0, m), o);
+  BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
+  Solver s(sBody, o);
   s.setPinned(leftFace(kBar));
   const std::size_t clusters = s.clusterCount();
   for (int i = 0; i < 120; ++i) s.step();
@@ -393,12 +398,13 @@ std::uint64_t runHashed(int threads) {
   o.reclusterFadeSteps = 3;
   o.substeps = 2;
   const std::array<int, 3> cells{12, 4, 4};
-  Solver s(makeLatticeBody(cells, 1.0, m), o);
+  BodyDef sBody = makeLatticeBody(cells, 1.0, m);
+  Solver s(sBody, o);
   s.setPinned(leftFace(cells));
   for (int i = 0; i < 20; ++i) s.step();
   TopologyChange change;
-  const BodyDef cut = cutBodyAlongPlane(s.body(), {6.0, 0, 0}, {1, 0, 0}, &change);
-  s.applyTopologyChange(cut, change);
+  sBody = cutBodyAlongPlane(s.body(), {6.0, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(change);
   for (int i = 0; i < 20; ++i) s.step();
   return s.stateHash();
 }

@@ -78,13 +78,15 @@ const std::array<int, 3> kBar{6, 2, 2};
 TEST(Stability, RigidLimitStiffnessOne) {
   Material m;
   m.stiffness = 1.0;
-  Solver s(makeLatticeBody(kBar, 1.0, m));
+  BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
+  Solver s(sBody);
   s.setPinned(face(kBar, 0));
   runChecked(s, 60, 0.0, "stiffness 1");
   // As rigid as the iterations allow: stiffer than a softer bar under the same settings.
   Material soft;
   soft.stiffness = 0.2;
-  Solver t(makeLatticeBody(kBar, 1.0, soft));
+  BodyDef tBody = makeLatticeBody(kBar, 1.0, soft);
+  Solver t(tBody);
   t.setPinned(face(kBar, 0));
   for (int i = 0; i < 60; ++i) t.step();
   const auto tip = latticeParticleId(kBar, 6, 0, 0);
@@ -95,7 +97,8 @@ TEST(Stability, RigidLimitStiffnessOne) {
 TEST(Stability, VerySoftStiffness1e4) {
   Material m;
   m.stiffness = 1e-4;
-  Solver s(makeLatticeBody(kBar, 1.0, m));
+  BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
+  Solver s(sBody);
   s.setPinned(face(kBar, 0));
   runChecked(s, 60, 0.0, "stiffness 1e-4");
 }
@@ -103,7 +106,8 @@ TEST(Stability, VerySoftStiffness1e4) {
 TEST(Stability, TinyTimeStep1e5) {
   SolverOptions o;
   o.dt = 1e-5;
-  Solver s(makeLatticeBody(kBar, 1.0), o);
+  BodyDef sBody = makeLatticeBody(kBar, 1.0);
+  Solver s(sBody, o);
   s.setPinned(face(kBar, 0));
   runChecked(s, 300, 0.0, "dt 1e-5");
 }
@@ -113,7 +117,8 @@ TEST(Stability, LargeTimeStepOneThirtieth) {
   o.dt = 1.0 / 30.0;
   Material m;
   m.stiffness = 0.9;
-  Solver s(makeLatticeBody(kBar, 1.0, m), o);
+  BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
+  Solver s(sBody, o);
   s.setPinned(face(kBar, 0));
   runChecked(s, 60, 0.0, "dt 1/30");
 }
@@ -194,13 +199,14 @@ TEST(Stability, EveryClusterCutInTwoAtOnce) {
   const std::array<int, 3> cells{4, 3, 3};
   SolverOptions o;
   o.clusters.radius = 2.5;
-  Solver s(makeLatticeBody(cells, 1.0), o);
+  BodyDef sBody = makeLatticeBody(cells, 1.0);
+  Solver s(sBody, o);
   s.setPinned(concat(face(cells, 0), face(cells, 4)));
   runChecked(s, 10, 0.0, "before the cut");
   const std::size_t before = s.clusterCount();
   TopologyChange change;
-  const BodyDef cut = cutBodyAlongPlane(s.body(), {2.0, 0, 0}, {1, 0, 0}, &change);
-  s.applyTopologyChange(cut, change);
+  sBody = cutBodyAlongPlane(s.body(), {2.0, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(change);
   EXPECT_EQ(s.lastTopologyStats().clustersTouched, before);
   EXPECT_EQ(s.lastTopologyStats().clustersSplit, before);
   runChecked(s, 60, 0.0, "every cluster cut");
@@ -209,15 +215,15 @@ TEST(Stability, EveryClusterCutInTwoAtOnce) {
 TEST(Stability, CutThroughTheWholeBodyUnderGravity) {
   // 2 mm cells, 4 substeps: gravity moves a particle 0.17 mm per substep, well below a cell.
   const std::array<int, 3> cells{8, 2, 2};
-  const BodyDef body = makeLatticeBody(cells, 2.0);
+  BodyDef body = makeLatticeBody(cells, 2.0);
   SolverOptions o;
   o.substeps = 4;
   Solver s(body, o);
   s.setPinned(concat(face(cells, 0), face(cells, 8)));
   runChecked(s, 20, 0.0, "bar before the cut");
   TopologyChange change;
-  const BodyDef cut = cutBodyAlongPlane(s.body(), {8.0, 0, 0}, {1, 0, 0}, &change);
-  s.applyTopologyChange(cut, change);
+  body = cutBodyAlongPlane(s.body(), {8.0, 0, 0}, {1, 0, 0}, &change);
+  s.applyTopologyChange(change);
   EXPECT_EQ(s.lastTopologyStats().looseParticles, 0u);
   runChecked(s, 90, 0.0, "bar cut through");
   // The two halves came apart (each droops from its own end, so the faces part)...
@@ -239,14 +245,16 @@ TEST(Stability, PerfectlyPlasticYieldZeroCreepOne) {
   m.yield = 0.0;
   m.creep = 1.0;
   m.stiffness = 0.3;
-  Solver s(makeLatticeBody(kBar, 1.0, m));
+  BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
+  Solver s(sBody);
   s.setPinned(face(kBar, 0));
   runChecked(s, 90, 0.0, "perfectly plastic");
   EXPECT_TRUE(s.counters().plasticStageRan);
 }
 
 TEST(Stability, StiffnessChangeMidRun) {
-  Solver s(makeLatticeBody(kBar, 1.0));
+  BodyDef sBody = makeLatticeBody(kBar, 1.0);
+  Solver s(sBody);
   s.setPinned(face(kBar, 0));
   // Stiffening a sagged body is work done on it: the deformation it holds becomes stored
   // energy, so the bound allows the deformation energy on top of gravity's.

@@ -23,6 +23,7 @@
 #include <Eigen/Core>
 
 #include "incise/engine/tissue_map.h"
+#include "incise/engine/topology_change.h"
 
 namespace incise::engine {
 
@@ -51,6 +52,9 @@ struct CutChange {
   std::size_t splitCells = 0;                  ///< cells split by the blade (split mode)
   std::size_t waitingCells = 0;                ///< cells entered but not yet crossed
   std::size_t skippedCells = 0;                ///< crossed cells whose cut pattern is not supported
+  /// The same change as remap tables, for Solver::applyTopologyChange (the map's body is
+  /// already updated in place when the cutter returns).
+  TopologyChange topology;
   bool topologyChanged() const { return dissociatedFaces > 0 || !removedCells.empty(); }
 };
 
@@ -76,11 +80,6 @@ public:
     return exciseCells(cells);
   }
   CutChange exciseCells(const std::vector<std::uint32_t>& cells);
-
-  /// Brings @p ioBody (made by TissueMap::body() earlier) up to date with the map after cuts,
-  /// without walking the darts: new particles appended, masses, cell lists, volumes and
-  /// edges refreshed from the cutter's own records.
-  void updateBody(BodyDef& ioBody) const;
 
   /// Connected pieces of tissue (cells joined through sewn faces).
   std::size_t countPieces() const;

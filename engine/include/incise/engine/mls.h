@@ -58,6 +58,16 @@ public:
   /// Number of particles whose moment matrix needed a clamp (rank deficient). Their clamped
   /// directions map as the identity in F.
   std::size_t clampedParticles() const { return clamped_; }
+  /// Whether particle p's moment matrix needed a clamp.
+  bool clamped(std::size_t p) const { return clampedFlag_[p] != 0; }
+
+  /// Recomputes the rows of some particles after a topology change edited the body in place
+  /// (new particles appended): their neighbours (from body.edges), weights and moments; the
+  /// other rows are copied. The result equals MlsModel(body, options) when @p particles holds
+  /// every particle whose edges changed.
+  /// @param[in] body      the updated body
+  /// @param[in] particles sorted, unique particle ids (new particles included)
+  void update(const BodyDef& body, const std::vector<std::uint32_t>& particles);
   /// Number of particles.
   std::size_t size() const { return invMoment_.size(); }
 
@@ -67,7 +77,12 @@ private:
   std::vector<Eigen::Vector3d> weightedU_;    // w_ij u_ij per neighbour
   std::vector<Eigen::Matrix3d> invMoment_;    // pseudo-inverse of sum w u u^T per particle
   std::vector<Eigen::Matrix3d> nullProjector_; // onto the clamped directions (zero if none)
+  std::vector<std::uint8_t> clampedFlag_;     // per particle: the moment needed a clamp
   std::size_t clamped_ = 0;
+  MlsOptions options_;
+  // Buffers reused by update() (whole-body sized: fresh ones would fault in new pages).
+  std::vector<std::uint32_t> spareOffsets_[3], spareNeighbours_, rowScratch_;
+  std::vector<Eigen::Vector3d> spareU_;
 };
 
 /// A point embedded into nearby particles: its world position is the linear combination

@@ -78,10 +78,14 @@ public:
   /// @throws InputError when the groups hold every particle or name one out of range
   void setPins(std::vector<PinGroup> groups);
 
-  /// Advances by one step of the solver's dt, ending at time @p endTime (s).
+  /// Advances by one step of the solver's dt, ending at time @p endTime (s): the instruments'
+  /// motions over the step sweep quads (heel_k, tip_k, tip_k+1, heel_k+1, two triangles
+  /// each), then cut, topology change and physics as above.
   StepResult step(double endTime, const std::vector<InstrumentMotion>& instruments);
+  /// The same step from swept triangles already built by the caller (rest coordinates, mm).
+  StepResult step(double endTime, const std::vector<SweptTriangle>& swept);
 
-  /// Removes cells (excision) and hands the change to the solver.
+  /// Removes cells (excision) and hands the change to the solver (pins follow as in step).
   CutChange excise(const std::vector<std::uint32_t>& cells);
 
   const TissueMap& map() const;
@@ -90,6 +94,10 @@ public:
   const Solver* solver() const;
   /// Current particle positions: the solver's, or the rest positions when rigid. mm.
   const std::vector<Eigen::Vector3d>& positions() const;
+  /// The pin groups, each with the particles split off its pinned ones appended.
+  const std::vector<PinGroup>& pins() const;
+  /// Time at the end of the last step, s.
+  double time() const;
 
 private:
   struct Impl;

@@ -35,34 +35,9 @@
 #include "incise/engine/body.h"
 #include "incise/engine/clusters.h"
 #include "incise/engine/mls.h"
+#include "incise/engine/topology_change.h"
 
 namespace incise::engine {
-
-/// What a topology change (a cut, an excision) did to the body; passed with the updated
-/// BodyDef to Solver::applyTopologyChange.
-///
-/// Particle ids are stable: particles 0..oldCount-1 keep their ids, and the particles
-/// appended at the end of the updated body are listed here with the particle each was split
-/// from (it copies that particle's position and velocity, and its pin and pin target).
-/// Particles are never removed; one left in no cell has no cluster and falls as a loose
-/// particle.
-/// Cell ids: by default cell c of the previous body is cell c of the updated body (removed
-/// cells may stay as empty cells or be dropped from the end); give `cellRemap` when ids move.
-struct TopologyChange {
-  /// For each appended particle (updated id oldParticleCount + k), its source particle id.
-  std::vector<std::uint32_t> newParticleSources;
-  /// Cells of the updated body whose particle list changed (ids in the updated body).
-  std::vector<std::uint32_t> changedCells;
-  /// Cells of the previous body that no longer exist (ids in the previous body).
-  std::vector<std::uint32_t> removedCells;
-  /// Cells appended by the change (updated ids past the kept cells), each with its source
-  /// cell in the previous body: they join the source's clusters. Pairs {updated id, source}.
-  std::vector<std::array<std::uint32_t, 2>> newCells;
-  /// Optional map previous cell id -> updated cell id (kRemovedCell for removed cells).
-  /// Empty: identity for every cell not in removedCells.
-  std::vector<std::uint32_t> cellRemap;
-  static constexpr std::uint32_t kRemovedCell = 0xffffffffu;
-};
 
 /// What the last applyTopologyChange did to the clusters.
 struct TopologyStats {
@@ -103,16 +78,30 @@ struct SolverOptions {
   int reclusterFadeSteps = 30;                       ///< steps over which the old cluster fades out and the new one in (>= 1)
   double dampingReferenceDt = 1.0 / 60.0;            ///< s: Material::damping is the fraction of non-rigid velocity removed per this time
   double pinnedMassScale = 1e3;                      ///< weight of a pinned particle in cluster fits, times its mass (>= 1): pins act as heavy
+  /// How applyTopologyChange updates the cell graph, MLS rows and memberships: only what the
+  /// change touched (true), or rebuilt over the whole body (false; the reference the
+  /// incremental update is tested against). Both give the same clusters and state.
+  bool incrementalTopology = true;
 };
 
 /// Clustered shape matching solver for one body. Construction validates the body and options
 /// (InputError with the field and the fix); step() advances by options.dt.
+///
+/// The solver reads the body through a pointer and does not own it: the BodyDef (usually
+/// TissueMap::body()) must outlive the solver, and whoever edits it in place hands the edit
+/// over with applyTopologyChange before the next step. Materials are copied (setMaterial
+/// changes the solver's copy only).
 class Solver {
 public:
   /// Validates `body` (sizes, masses > 0, ids in range, materials in range) and `options`,
   /// seeds clusters and precomputes rest data. Positions start at the rest positions.
+  /// @param[in] body    the body; kept by reference, it must outlive the solver
   /// @throws InputError on any invalid value
   Solver(const BodyDef& body, const SolverOptions& options = SolverOptions{});
+  /// A temporary body would dangle: keep the body in a variable that outlives the solver.
+  Solver(const BodyDef&& body, const SolverOptions& options = SolverOptions{}) = delete;
+  Solver(const Solver&) = delete;
+  Solver& operator=(const Solver&) = delete;
 
   /// Advances one step of options.dt. A particle that goes NaN is reset to its last good
   /// position (counted); if more than nanRerunFraction of them do, the step is re-run from
@@ -141,12 +130,14 @@ public:
   void setState(const std::vector<Eigen::Vector3d>& positions,
                 const std::vector<Eigen::Vector3d>& velocities);
 
-  /// Takes a cut or excision: `updated` is the new body, `change` says what changed (see
-  /// TopologyChange). Only clusters touching changed or removed cells are rebuilt: each splits
-  /// into its connected pieces; pieces with fewer than 4 particles or coplanar/collinear ones
-  /// are merged into a neighbour cluster or dropped. Weights are renormalised.
-  /// @throws InputError when `updated` is invalid or inconsistent with `change`
-  void applyTopologyChange(const BodyDef& updated, const TopologyChange& change);
+  /// Takes a cut or excision that edited the solver's body in place; `change` says what
+  /// changed (see TopologyChange). New particles copy their source's state and pin. Only
+  /// clusters touching changed or removed cells are rebuilt: each splits into its connected
+  /// pieces; pieces with fewer than 4 particles or coplanar/collinear ones are merged into a
+  /// neighbour cluster or dropped. With options.incrementalTopology the cell graph, the MLS
+  /// rows and the memberships are updated only where the change reached.
+  /// @throws InputError when the body is inconsistent with `change`
+  void applyTopologyChange(const TopologyChange& change);
 
   /// Starts replacing cluster `cluster` now (finishing a fade in progress first); for tests
   /// and benchmarks. Reclustering normally starts by itself when cond(Fp) exceeds the limit.
@@ -155,7 +146,19 @@ public:
   // --- accessors ---------------------------------------------------------------------
   const std::vector<Eigen::Vector3d>& positions() const { return x_; }   ///< mm
   const std::vector<Eigen::Vector3d>& velocities() const { return v_; }  ///< mm/s
-  const BodyDef& body() const { return body_; }
+  const BodyDef& body() const { return *body_; }
+  /// The solver's materials (the body's, as changed by setMaterial).
+  const std::vector<Material>& materials() const { return materials_; }
+  /// Pinned particles in the order their targets are given (setPinned's list, then the
+  /// particles that topology changes split off pinned ones, in the order they appeared).
+  const std::vector<std::uint32_t>& pinnedParticles() const { return pinned_; }
+  /// The cell adjacency in use (for tests).
+  const CellGraph& cellGraph() const { return graph_; }
+  /// Per-particle cluster memberships, particle-major (for tests): clusters of particle p are
+  /// membershipClusters()[membershipOffsets()[p] .. membershipOffsets()[p+1]), with weights.
+  const std::vector<std::uint32_t>& membershipOffsets() const { return memOffsets_; }
+  const std::vector<std::uint32_t>& membershipClusters() const { return memCluster_; }
+  const std::vector<double>& membershipWeights() const { return memWeight_; }
   /// Green strain magnitude per particle from MLS (computed on call, parallel).
   std::vector<double> strain() const;
   /// MLS deformation gradient per particle (computed on call).
@@ -232,8 +235,12 @@ private:
   void validateBody(const BodyDef& body) const;
   void buildClustersFromLayout(const ClusterLayout& layout);
   void finishCluster(Cluster& c, const RestLookup& restOf);
+  // ownerOf(p): the lowest-index non-degenerate cluster holding p (null: scan every cluster).
   std::size_t mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
-                                    std::size_t* outDropped);
+                                    std::size_t* outDropped,
+                                    const std::function<std::uint32_t(std::uint32_t)>* ownerOf = nullptr,
+                                    std::vector<std::uint8_t>* outRefinished = nullptr,
+                                    std::vector<std::uint8_t>* outRemoved = nullptr);
   void rebuildMemberships();
   void patchMemberships(std::int64_t removed, bool appended,
                         const std::vector<std::uint32_t>& renormalise);
@@ -252,9 +259,23 @@ private:
   void computeDerived();
   void updateFitMasses(const std::vector<std::uint8_t>& previousPinned);
 
-  BodyDef body_;
+  void countNewMlsClamps(const std::vector<std::uint32_t>* rows);
+  void patchMembershipsAfterTopology(const std::vector<std::uint32_t>& finalOfOld,
+                                     const std::vector<std::uint8_t>& dirty,
+                                     std::vector<std::uint32_t> redoRows);
+
+  const BodyDef* body_;              // not owned; outlives the solver
+  std::vector<Material> materials_;  // the solver's copy (setMaterial)
   SolverOptions options_;
   CellGraph graph_;
+  ParticleCells particleCells_;      // particle -> cells, kept with graph_
+  std::vector<std::uint8_t> mlsClampCounted_; // MLS rows already counted as clamped
+  // Whole-body buffers of applyTopologyChange, kept so that a cut step touches no fresh pages.
+  struct TopologyScratch {
+    std::vector<std::uint8_t> removed, changed, maybe;
+    std::vector<std::uint32_t> rowOf, offsets;
+    CellGraphScratch graph;
+  } scratch_;
   MlsModel mls_;
   std::vector<Cluster> clusters_;
   // particle-major membership CSR, sorted by cluster: entries (cluster, member index)

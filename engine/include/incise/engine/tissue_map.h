@@ -66,11 +66,13 @@ struct MapValidation {
   bool noDuplicateVertices = false;///< no two boundary vertices at the same position
   bool orbitCountsMatch = false;   ///< vertex, edge and cell orbit counts equal the flat arrays
   bool positiveVolumes = false;    ///< every cell has a positive volume
+  bool bodyMatches = false;        ///< body()'s cell lists and edge ends equal the darts'
+
   double massRelativeError = 0;    ///< |sum of particle masses - sum of density*cell volume| / that sum
   std::vector<std::string> problems; ///< human-readable, empty when all is well
   bool ok() const {
     return cgalValid && closed && manifold && noDuplicateVertices && orbitCountsMatch &&
-           positiveVolumes && massRelativeError < 1e-9;
+           positiveVolumes && bodyMatches && massRelativeError < 1e-9;
   }
 };
 
@@ -101,8 +103,10 @@ public:
   MapValidation validate() const;
   /// The boundary faces, triangulated.
   SurfaceMesh boundary() const;
-  /// The flat arrays the solver needs.
-  BodyDef body() const;
+  /// The flat arrays the solver needs. The map owns them and keeps them up to date in place
+  /// through every edit (meshing, cuts, excisions), so a solver may hold this reference for
+  /// the map's lifetime: particle and cell ids only grow, removed ones stay as empty rows.
+  const BodyDef& body() const;
 
   std::size_t particleCount() const;
   std::size_t cellCount() const;
@@ -116,10 +120,12 @@ public:
   const std::vector<double>& cellVolumes() const;
 
   struct Impl;
-  Impl& impl() { return *impl_; }
-  const Impl& impl() const { return *impl_; }
 
 private:
+  // The cutter edits the darts and the embedding together; nothing else reaches inside.
+  friend class Cutter;
+  Impl& impl() { return *impl_; }
+  const Impl& impl() const { return *impl_; }
   std::unique_ptr<Impl> impl_;
 };
 

@@ -1,0 +1,68 @@
+// Replacing some rows of a CSR array in one linear pass (untouched rows are copied as they
+// are), the only whole-array work an incremental topology update does.
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace incise::engine::detail {
+
+/// Rewrites CSR (@p ioOffsets, @p ioData) to @p rowCount rows: row r becomes newRows[k] when
+/// replacedRows[k] == r, else keeps its old content (rows past the old count start empty).
+/// @param[in]     rowCount      rows after the patch (>= the old count)
+/// @param[in]     replacedRows  sorted, unique row ids
+/// @param[in]     newRows       the replacement of each, same order
+/// @param[in,out] ioOffsets     size rows + 1
+/// @param[in,out] ioData        entries
+/// @param[in,out] ioSpareOffsets, ioSpareData  buffers written and swapped in (the old arrays
+///                become the spares): kept between calls, they spare the fresh pages a new
+///                allocation of this size would fault in
+template <class T>
+void patchCsr(std::size_t rowCount, const std::vector<std::uint32_t>& replacedRows,
+              const std::vector<std::vector<T>>& newRows, std::vector<std::uint32_t>& ioOffsets,
+              std::vector<T>& ioData, std::vector<std::uint32_t>& ioSpareOffsets,
+              std::vector<T>& ioSpareData) {
+  const std::size_t oldRows = ioOffsets.size() - 1;
+  std::size_t total = ioData.size();
+  for (const auto& r : newRows) total += r.size();
+  std::vector<std::uint32_t>& offsets = ioSpareOffsets;
+  offsets.assign(rowCount + 1, 0);
+  std::vector<T>& data = ioSpareData;
+  data.clear();
+  if (data.capacity() < total) data.reserve(total + total / 4);
+  std::size_t k = 0;
+  std::size_t r = 0;
+  while (r < rowCount) {
+    if (k < replacedRows.size() && replacedRows[k] == r) {
+      data.insert(data.end(), newRows[k].begin(), newRows[k].end());
+      offsets[r + 1] = static_cast<std::uint32_t>(data.size());
+      ++k;
+      ++r;
+      continue;
+    }
+    // A run of untouched rows: one block copy.
+    const std::size_t stop = std::min(rowCount, k < replacedRows.size() ? std::size_t(replacedRows[k]) : rowCount);
+    const std::size_t copyStop = std::min(stop, oldRows);
+    if (r < copyStop) {
+      const std::uint32_t base = ioOffsets[r];
+      const std::uint32_t shift = static_cast<std::uint32_t>(data.size()) - base;
+      data.insert(data.end(), ioData.begin() + ioOffsets[r], ioData.begin() + ioOffsets[copyStop]);
+      for (std::size_t q = r; q < copyStop; ++q) offsets[q + 1] = ioOffsets[q + 1] + shift;
+      r = copyStop;
+    }
+    for (; r < stop; ++r) offsets[r + 1] = static_cast<std::uint32_t>(data.size());
+  }
+  ioOffsets.swap(offsets);
+  ioData.swap(data);
+}
+
+/// Buffers that patchCsr writes into and swaps with the patched arrays.
+template <class T>
+struct CsrSpare {
+  std::vector<std::uint32_t> offsets;
+  std::vector<T> data;
+};
+
+} // namespace incise::engine::detail
