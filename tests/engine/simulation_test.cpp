@@ -1,0 +1,171 @@
+#include "incise/engine/simulation.h"
+
+#include <array>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include "incise/base/error.h"
+
+using namespace incise::engine;
+
+namespace {
+
+/// An nx x ny x nz slab of unit cells, corner at the origin.
+TissueMap slab(int nx, int ny, int nz) {
+  std::vector<float> values;
+  const std::array<int, 3> dims{nx + 1, ny + 1, nz + 1};
+  values.assign(std::size_t(dims[0]) * dims[1] * dims[2], 1.0f);
+  LatticeFieldView v;
+  v.dims = dims;
+  v.values = values.data();
+  return TissueMap::fromLattice(v, MeshOptions{});
+}
+
+/// A vertical blade at x = x0 (heel at z0, tip at z1) moving along y from ya to yb.
+InstrumentMotion blade(double x0, double ya, double yb, double z0, double z1) {
+  InstrumentMotion m;
+  for (int k = 0; k <= 2; ++k) {
+    const double y = ya + (yb - ya) * k / 2.0;
+    m.poses.push_back({{x0, y, z0}, {x0, y, z1}});
+  }
+  return m;
+}
+
+SimulationOptions physics() {
+  SimulationOptions o;
+  SolverOptions so;
+  so.clusters.radius = 1.8;
+  o.physics = so;
+  return o;
+}
+
+std::string problems(const MapValidation& v) {
+  std::string all;
+  for (const auto& p : v.problems) all += p + "\n";
+  return all;
+}
+
+double bodyMass(const BodyDef& b) {
+  double m = 0;
+  for (double x : b.masses) m += x;
+  return m;
+}
+
+/// Pins the particles of the bottom face (z = 0), lifted by 0.1 mm/s along z.
+PinGroup bottomFace(const BodyDef& body) {
+  PinGroup g;
+  for (std::uint32_t p = 0; p < body.particleCount(); ++p)
+    if (body.restPositions[p].z() < 0.5) g.particles.push_back(p);
+  g.offset = [](double t) { return Eigen::Vector3d(0, 0, 0.1 * t); };
+  return g;
+}
+
+/// Runs the blade across an 8 x 6 x 4 slab at x = 4.3, from above it to below it.
+std::uint64_t cutThrough(Simulation& sim, int steps) {
+  double t = 0;
+  for (int s = 0; s < steps; ++s) {
+    t += 1.0 / 60.0;
+    const double ya = -1.0 + 8.0 * s / steps, yb = -1.0 + 8.0 * (s + 1) / steps;
+    const StepResult r = sim.step(t, {blade(4.3, ya, yb, -1.0, 5.0)});
+    EXPECT_TRUE(r.unstable.empty()) << r.unstable;
+  }
+  return sim.solver() ? sim.solver()->stateHash() : 0;
+}
+
+/// The checks that hold after a cut (the two sides of a cut wall share positions in rest
+/// space, so duplicate boundary vertices are expected there).
+bool healthyAfterCut(const MapValidation& v) {
+  return v.cgalValid && v.closed && v.orbitCountsMatch && v.positiveVolumes && v.bodyMatches &&
+         v.massRelativeError < 1e-9;
+}
+
+} // namespace
+
+TEST(Simulation, StepsWithCutsKeepTheMapValidAndTheMass) {
+  Simulation sim(slab(8, 6, 4), physics());
+  const double mass0 = sim.map().totalMass();
+  const std::size_t particles0 = sim.map().particleCount();
+  double t = 0;
+  std::size_t topologySteps = 0;
+  for (int s = 0; s < 10; ++s) {
+    t += 1.0 / 60.0;
+    const StepResult r = sim.step(t, {blade(4.3, -1.0 + s, s + 0.0, 1.5, 5.0)});
+    ASSERT_TRUE(r.unstable.empty()) << r.unstable;
+    if (r.cut.topology.changed()) {
+      ++topologySteps;
+      EXPECT_TRUE(r.touchedTissue);
+      // The solver took the change: one state per particle of the map's body.
+      EXPECT_EQ(sim.positions().size(), sim.map().body().particleCount());
+      const MapValidation v = sim.map().validate();
+      EXPECT_TRUE(healthyAfterCut(v)) << problems(v);
+    }
+  }
+  EXPECT_GT(topologySteps, 3u);
+  EXPECT_GT(sim.map().particleCount(), particles0);
+  EXPECT_NEAR(sim.map().totalMass(), mass0, 1e-9 * mass0);
+  EXPECT_NEAR(bodyMass(sim.solver()->body()), mass0, 1e-9 * mass0);
+  EXPECT_EQ(&sim.solver()->body(), &sim.map().body()); // one copy of the body
+  EXPECT_NEAR(sim.time(), t, 1e-12);
+}
+
+TEST(Simulation, ACutThroughPinnedParticlesKeepsThemPinnedOnTheirPath) {
+  Simulation sim(slab(8, 6, 4), physics());
+  sim.setPins({bottomFace(sim.map().body())});
+  const std::size_t pinned0 = sim.solver()->pinnedParticles().size();
+  const double mass0 = sim.map().totalMass();
+  cutThrough(sim, 12);
+  // The blade split pinned particles: their copies joined the group, and the solver pins them.
+  const std::vector<std::uint32_t>& pinned = sim.solver()->pinnedParticles();
+  EXPECT_GT(pinned.size(), pinned0);
+  EXPECT_EQ(pinned.size(), sim.pins().front().particles.size());
+  EXPECT_GT(sim.cutter().countPieces(), 1u);
+  // One more step: every pinned particle sits on rest + offset(t).
+  const double t = sim.time() + 1.0 / 60.0;
+  ASSERT_TRUE(sim.step(t, std::vector<InstrumentMotion>{}).unstable.empty());
+  const BodyDef& body = sim.map().body();
+  for (std::uint32_t p : pinned)
+    EXPECT_NEAR((sim.positions()[p] - (body.restPositions[p] + Eigen::Vector3d(0, 0, 0.1 * t))).norm(), 0.0,
+                1e-9)
+        << "pinned particle " << p;
+  const MapValidation v = sim.map().validate();
+  EXPECT_TRUE(healthyAfterCut(v)) << problems(v);
+  EXPECT_NEAR(sim.map().totalMass(), mass0, 1e-9 * mass0);
+}
+
+TEST(Simulation, SameStateOnOneAndTwoThreads) {
+  std::uint64_t hash[2] = {0, 0};
+  for (int threads : {1, 2}) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+    Simulation sim(slab(8, 6, 4), physics());
+    sim.setPins({bottomFace(sim.map().body())});
+    cutThrough(sim, 12);
+    double t = sim.time();
+    for (int s = 0; s < 10; ++s) sim.step(t += 1.0 / 60.0, std::vector<InstrumentMotion>{});
+    hash[threads - 1] = sim.solver()->stateHash();
+  }
+  EXPECT_EQ(hash[0], hash[1]);
+}
+
+TEST(Simulation, RigidTissueIsCutWithoutASolver) {
+  SimulationOptions o; // no physics
+  Simulation sim(slab(6, 4, 3), o);
+  EXPECT_EQ(sim.solver(), nullptr);
+  double t = 0;
+  for (int s = 0; s < 8; ++s) sim.step(t += 1.0 / 60.0, {blade(3.3, -1.0 + s, s + 0.0, -1.0, 4.0)});
+  EXPECT_EQ(sim.cutter().countPieces(), 2u);
+  EXPECT_EQ(&sim.positions(), &sim.map().body().restPositions);
+  const MapValidation v = sim.map().validate();
+  EXPECT_TRUE(healthyAfterCut(v)) << problems(v);
+}
+
+TEST(Simulation, PinsOutOfRangeOrOnEveryParticleAreInputErrors) {
+  Simulation sim(slab(3, 3, 3), physics());
+  PinGroup bad;
+  bad.particles = {std::uint32_t(sim.map().particleCount())};
+  EXPECT_THROW(sim.setPins({bad}), incise::InputError);
+  PinGroup all;
+  for (std::uint32_t p = 0; p < sim.map().particleCount(); ++p) all.particles.push_back(p);
+  EXPECT_THROW(sim.setPins({all}), incise::InputError);
+}
