@@ -58,6 +58,14 @@ void patchCsr(std::size_t rowCount, const std::vector<std::uint32_t>& replacedRo
   ioData.swap(data);
 }
 
+/// Gives @p v room for @p n elements and touches its pages now (construction time), so the
+/// first cut step does not pay their faults.
+template <class T>
+void prewarm(std::vector<T>& v, std::size_t n) {
+  v.resize(n);
+  v.clear();
+}
+
 /// Buffers that patchCsr writes into and swaps with the patched arrays.
 template <class T>
 struct CsrSpare {

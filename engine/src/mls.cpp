@@ -75,6 +75,9 @@ MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) : options_(op
     neighbours_[fill[e[1]]++] = e[0];
   }
   weightedU_.assign(neighbours_.size(), Eigen::Vector3d::Zero());
+  // Room for the particles cuts will add (update() appends rows).
+  invMoment_.reserve(np + np / 4 + 64);
+  nullProjector_.reserve(np + np / 4 + 64);
   invMoment_.assign(np, Eigen::Matrix3d::Zero());
   nullProjector_.assign(np, Eigen::Matrix3d::Zero());
   clampedFlag_.assign(np, 0);
@@ -85,6 +88,11 @@ MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) : options_(op
                                    invMoment_[i], nullProjector_[i]);
   });
   for (std::uint8_t f : clampedFlag_) clamped_ += f;
+  const std::size_t slack = np / 4 + 64;
+  for (auto& o : spareOffsets_) detail::prewarm(o, np + 1 + slack);
+  detail::prewarm(rowScratch_, np + slack);
+  detail::prewarm(spareNeighbours_, neighbours_.size() + neighbours_.size() / 4);
+  detail::prewarm(spareU_, weightedU_.size() + weightedU_.size() / 4);
 }
 
 void MlsModel::update(const BodyDef& body, const std::vector<std::uint32_t>& particles) {

@@ -2,6 +2,8 @@
 // Topology changes and reclustering are in solver_topology.cpp.
 #include "incise/engine/solver.h"
 
+#include "csr_patch.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -133,6 +135,14 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   mls_ = MlsModel(*body_, options_.mls);
   countNewMlsClamps(nullptr);
   const std::size_t np = body_->particleCount();
+  // Room for the particles cuts will add, so a cut step does not reallocate (and fault in)
+  // the per-particle arrays.
+  const std::size_t room = np + np / 4 + 64;
+  x_.reserve(room);
+  v_.reserve(room);
+  lastGood_.reserve(room);
+  pinnedFlag_.reserve(room);
+  fitMass_.reserve(room);
   x_ = body_->restPositions;
   v_.assign(np, Eigen::Vector3d::Zero());
   lastGood_ = x_;
@@ -140,6 +150,19 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   computeDerived();
   energy0_ = kineticEnergy() + potentialEnergy();
   counters_.kineticEnergy = 0.0;
+  // The buffers a topology change writes, sized with room for growth and faulted in now.
+  const std::size_t nc = body_->cellCount(), nm = memCluster_.size() + memCluster_.size() / 4;
+  detail::prewarm(scratch_.rowOf, room);
+  detail::prewarm(scratch_.offsets, room + 1);
+  detail::prewarm(scratch_.removed, nc + nc / 4);
+  detail::prewarm(scratch_.changed, nc + nc / 4);
+  for (auto& o : scratch_.graph.offsets) detail::prewarm(o, room + nc + 1);
+  detail::prewarm(scratch_.graph.data[0], particleCells_.cells.size() + particleCells_.cells.size() / 4);
+  detail::prewarm(scratch_.graph.data[1], graph_.neighbours.size() + graph_.neighbours.size() / 4);
+  detail::prewarm(spareCluster_, nm);
+  detail::prewarm(spareLocal_, nm);
+  detail::prewarm(spareQ_, nm);
+  detail::prewarm(spareWeight_, nm);
 }
 
 void Solver::computeDerived() {
@@ -183,7 +206,8 @@ void Solver::buildClustersFromLayout(const ClusterLayout& layout) {
   rebuildMemberships();
 }
 
-void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::uint32_t)>& restOf) {
+void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::uint32_t)>& restOf,
+                           std::size_t* outClamps) {
   c.particles = cellsParticles(*body_, c.cells);
   const std::size_t n = c.particles.size();
   c.restPos.resize(n);
@@ -209,7 +233,10 @@ void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::
   }
   int clamped = 0;
   c.aqqInv = pseudoInverseSymmetric(aqq, options_.aqqClampRatio, &clamped);
-  counters_.pseudoInverseClamps += static_cast<std::size_t>(clamped);
+  if (outClamps)
+    *outClamps += static_cast<std::size_t>(clamped);
+  else
+    counters_.pseudoInverseClamps += static_cast<std::size_t>(clamped);
   c.degenerate = isDegeneratePointSet(c.restPos, options_.clusters.degenerateRatio);
 }
 

@@ -157,7 +157,85 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
   std::vector<std::uint32_t> nextOfOld(clusters_.size(), kNone); // kept clusters only
   std::vector<std::uint32_t> redoRows; // particles whose membership rows must be rebuilt
   next.reserve(clusters_.size() + 16);
-  for (std::size_t ci = 0; ci < clusters_.size(); ++ci) {
+  // The clusters that may have changed are rebuilt in parallel, each into its own slot (the
+  // pieces, or the cluster refinished in place); then all clusters are laid out in order.
+  struct Rebuilt {
+    bool touched = false, massChanged = false;
+    std::vector<Cluster> pieces;
+    std::size_t clamps = 0; // A_qq clamps of the refinished clusters, added in order below
+  };
+  std::vector<std::uint32_t> work;
+  for (std::size_t ci = 0; ci < clusters_.size(); ++ci)
+    if (maybe[ci]) work.push_back(static_cast<std::uint32_t>(ci));
+  std::vector<Rebuilt> rebuiltOf(work.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, work.size(), 1), [&](const auto& range) {
+    for (std::size_t k = range.begin(); k != range.end(); ++k) {
+      Cluster& c = clusters_[work[k]];
+      Rebuilt& out = rebuiltOf[k];
+      std::vector<std::uint32_t> cells;
+      bool touched = false;
+      for (std::uint32_t oc : c.cells) {
+        if (removedFlag[oc]) {
+          touched = true;
+        } else {
+          cells.push_back(oc);
+          touched = touched || changed[oc];
+        }
+        for (auto it = std::lower_bound(newFrom.begin(), newFrom.end(), std::array<std::uint32_t, 2>{oc, 0});
+             it != newFrom.end() && (*it)[0] == oc; ++it) {
+          cells.push_back((*it)[1]);
+          touched = true;
+        }
+      }
+      std::sort(cells.begin(), cells.end());
+      cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+      // Rest positions as the cluster knew them (it may hold an embedding after
+      // reclustering); a copied particle takes its source's.
+      const std::vector<std::uint32_t>& oldParticles = c.particles;
+      const std::vector<Eigen::Vector3d>& oldRest = c.restPos;
+      const RestLookup restOf = [&](std::uint32_t p) {
+        std::uint32_t key = p;
+        if (p >= oldNp) key = change.newParticleSources[p - oldNp];
+        auto it = std::lower_bound(oldParticles.begin(), oldParticles.end(), key);
+        if (it != oldParticles.end() && *it == key) return oldRest[it - oldParticles.begin()];
+        return body.restPositions[p];
+      };
+      out.touched = touched;
+      if (!touched) {
+        // Same cells; redo the rest data only when a member's mass changed (a split vertex).
+        for (std::uint32_t p : c.particles) out.massChanged = out.massChanged || massChangedOf(p);
+        if (out.massChanged) {
+          const std::vector<std::uint32_t> keepParticles = c.particles;
+          const std::vector<Eigen::Vector3d> keepRest = c.restPos;
+          const RestLookup restOfKept = [&](std::uint32_t p) {
+            auto it = std::lower_bound(keepParticles.begin(), keepParticles.end(), p);
+            if (it != keepParticles.end() && *it == p) return keepRest[it - keepParticles.begin()];
+            return body.restPositions[p];
+          };
+          finishCluster(c, restOfKept, &out.clamps);
+        }
+        continue;
+      }
+      const auto pieces = connectedPieces(cells, graph_);
+      for (const auto& piece : pieces) {
+        Cluster n;
+        n.cells = piece;
+        n.tissue = c.tissue;
+        n.seedCell = std::binary_search(piece.begin(), piece.end(), c.seedCell) && !removedFlag[c.seedCell]
+                         ? c.seedCell
+                         : piece.front();
+        n.Fp = c.Fp;
+        n.FpInv = c.FpInv;
+        n.hardening = c.hardening;
+        n.condFp = c.condFp;
+        n.T = c.T;
+        n.xc = c.xc;
+        finishCluster(n, restOf, &out.clamps);
+        out.pieces.push_back(std::move(n));
+      }
+    }
+  });
+  for (std::size_t ci = 0, k = 0; ci < clusters_.size(); ++ci) {
     Cluster& c = clusters_[ci];
     if (!maybe[ci]) {
       nextOfOld[ci] = static_cast<std::uint32_t>(next.size());
@@ -166,64 +244,20 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
       dirty.push_back(0);
       continue;
     }
-    std::vector<std::uint32_t> cells;
-    bool touched = false;
-    for (std::uint32_t oc : c.cells) {
-      if (removedFlag[oc]) {
-        touched = true;
-      } else {
-        cells.push_back(oc);
-        touched = touched || changed[oc];
-      }
-      for (auto it = std::lower_bound(newFrom.begin(), newFrom.end(), std::array<std::uint32_t, 2>{oc, 0});
-           it != newFrom.end() && (*it)[0] == oc; ++it) {
-        cells.push_back((*it)[1]);
-        touched = true;
-      }
-    }
-    std::sort(cells.begin(), cells.end());
-    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
-    // Rest positions as the cluster knew them (it may hold an embedding after reclustering);
-    // a copied particle takes its source's.
-    const std::vector<std::uint32_t> oldParticles = c.particles;
-    const std::vector<Eigen::Vector3d> oldRest = c.restPos;
-    const RestLookup restOf = [&](std::uint32_t p) {
-      std::uint32_t key = p;
-      if (p >= oldNp) key = change.newParticleSources[p - oldNp];
-      auto it = std::lower_bound(oldParticles.begin(), oldParticles.end(), key);
-      if (it != oldParticles.end() && *it == key) return oldRest[it - oldParticles.begin()];
-      return body.restPositions[p];
-    };
-    if (!touched) {
-      // Same cells; redo the rest data only when a member's mass changed (a split vertex).
-      bool massChanged = false;
-      for (std::uint32_t p : c.particles) massChanged = massChanged || massChangedOf(p);
-      if (massChanged) finishCluster(c, restOf);
-      nextOfOld[ci] = massChanged ? kNone : static_cast<std::uint32_t>(next.size());
-      if (massChanged) redoRows.insert(redoRows.end(), c.particles.begin(), c.particles.end());
+    Rebuilt& r = rebuiltOf[k++];
+    counters_.pseudoInverseClamps += r.clamps;
+    if (!r.touched) {
+      nextOfOld[ci] = r.massChanged ? kNone : static_cast<std::uint32_t>(next.size());
+      if (r.massChanged) redoRows.insert(redoRows.end(), c.particles.begin(), c.particles.end());
       next.push_back(std::move(c));
       candidate.push_back(0);
-      dirty.push_back(massChanged ? 1 : 0);
+      dirty.push_back(r.massChanged ? 1 : 0);
       continue;
     }
     ++topoStats_.clustersTouched;
-    redoRows.insert(redoRows.end(), oldParticles.begin(), oldParticles.end());
-    const auto pieces = connectedPieces(cells, graph_);
-    if (pieces.size() > 1) ++topoStats_.clustersSplit;
-    for (const auto& piece : pieces) {
-      Cluster n;
-      n.cells = piece;
-      n.tissue = c.tissue;
-      n.seedCell = std::binary_search(piece.begin(), piece.end(), c.seedCell) && !removedFlag[c.seedCell]
-                       ? c.seedCell
-                       : piece.front();
-      n.Fp = c.Fp;
-      n.FpInv = c.FpInv;
-      n.hardening = c.hardening;
-      n.condFp = c.condFp;
-      n.T = c.T;
-      n.xc = c.xc;
-      finishCluster(n, restOf);
+    if (r.pieces.size() > 1) ++topoStats_.clustersSplit;
+    redoRows.insert(redoRows.end(), c.particles.begin(), c.particles.end());
+    for (Cluster& n : r.pieces) {
       redoRows.insert(redoRows.end(), n.particles.begin(), n.particles.end());
       next.push_back(std::move(n));
       candidate.push_back(1);

@@ -96,6 +96,8 @@ struct TissueMap::Impl {
       body.cellOffsets.push_back(std::uint32_t(body.cellParticles.size()));
     }
     body.edges = edgeEnds();
+    detail::prewarm(cellSpare.offsets, body.cellOffsets.size() + body.cellOffsets.size() / 4);
+    detail::prewarm(cellSpare.data, body.cellParticles.size() + body.cellParticles.size() / 4);
   }
 
   /// Particles of cell c in the body's cell lists.

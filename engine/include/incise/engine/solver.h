@@ -234,7 +234,8 @@ private:
 
   void validateBody(const BodyDef& body) const;
   void buildClustersFromLayout(const ClusterLayout& layout);
-  void finishCluster(Cluster& c, const RestLookup& restOf);
+  // outClamps: where to count A_qq clamps (null: the counters), for parallel callers.
+  void finishCluster(Cluster& c, const RestLookup& restOf, std::size_t* outClamps = nullptr);
   // ownerOf(p): the lowest-index non-degenerate cluster holding p (null: scan every cluster).
   std::size_t mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
                                     std::size_t* outDropped,
