@@ -13,6 +13,7 @@
 #include <tbb/parallel_for.h>
 
 #include "cube_polygons.h"
+#include "incise/base/stopwatch.h"
 #include "incise/base/error.h"
 #include "tissue_map_impl.h"
 
@@ -20,9 +21,6 @@ namespace incise::engine {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 
 /// The darts of one polygon on a lattice face, kept until the neighbouring cube sews to it.
 struct FacePolygon {

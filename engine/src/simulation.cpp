@@ -5,15 +5,13 @@
 #include <limits>
 
 #include "incise/base/error.h"
+#include "incise/base/stopwatch.h"
 
 namespace incise::engine {
 
 namespace {
 constexpr std::uint32_t kNoGroup = std::numeric_limits<std::uint32_t>::max();
 
-double msSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
 } // namespace
 
 struct Simulation::Impl {

@@ -539,3 +539,23 @@ TEST(RunCommand, ATargetOffTheSkinIsWarnedWithItsDistance) {
   ASSERT_EQ(r.exitCode, 0) << r.err;
   EXPECT_CONTAINS(r.err, "target.path[0] lies 3 mm from the tissue surface");
 }
+
+TEST(RunCommand, ACutThroughPinnedTissueRuns) {
+  // The blade cuts through the pinned band at x = 0: the particles split off pinned ones stay
+  // pinned, and the run ends normally (it once failed with a pin-target count mismatch).
+  const fs::path dir = testDir();
+  std::string s = kSmallScenario;
+  const std::string steps = "  steps: 2\n";
+  s.replace(s.find(steps), steps.size(),
+            "  steps: 5\n  physics:\n    cluster_radius_mm: 4\n    pins:\n"
+            "      - {box: [-3, -20, -20, 3, 20, 20]}\n");
+  s += "        - {t: 0.4, tip: [0, 12, 3]}\n"; // then along +y through the pinned band
+  writeText(dir / "s.yaml", s);
+  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                               shellQuote((dir / "out").string()),
+                           dir);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const nlohmann::json report = readJson(dir / "out" / "report.json");
+  EXPECT_GT(report["cut"]["dissociated_faces"].get<int>(), 0);
+  EXPECT_EQ(report["stability"]["nan_count"], 0);
+}

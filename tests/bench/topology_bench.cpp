@@ -13,6 +13,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include "incise/base/stopwatch.h"
 #include "incise/engine/cutter.h"
 #include "incise/engine/solver.h"
 #include "incise/engine/tissue_map.h"
@@ -20,11 +21,9 @@
 namespace {
 
 using namespace incise::engine;
+using incise::msSince;
 using Clock = std::chrono::steady_clock;
 
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 
 TissueMap slab(const std::array<int, 3>& cells) {
   std::vector<float> values(std::size_t(cells[0] + 1) * (cells[1] + 1) * (cells[2] + 1), 1.0f);
