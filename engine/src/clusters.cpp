@@ -258,33 +258,39 @@ ClusterLayout seedClusters(const BodyDef& body, const CellGraph& graph,
 
 std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::uint32_t>& cells,
                                                         const CellGraph& graph) {
+  // Position of each cell of the set, in a per-thread table over all cells that is set for
+  // this set's cells only and cleared again on the way out: O(set size + its graph edges),
+  // where a search in `cells` per neighbour costs a logarithm more (a cut rebuilds the
+  // clusters it touched, thousands of cells each).
+  constexpr std::uint32_t kOut = 0xffffffffu;
+  thread_local std::vector<std::uint32_t> position;
+  const std::size_t cellCount = graph.offsets.size() - 1;
+  if (position.size() < cellCount) position.resize(cellCount, kOut);
+  for (std::size_t i = 0; i < cells.size(); ++i) position[cells[i]] = static_cast<std::uint32_t>(i);
   std::vector<std::vector<std::uint32_t>> pieces;
   std::vector<std::uint8_t> seen(cells.size(), 0);
-  auto indexOf = [&](std::uint32_t c) -> std::ptrdiff_t {
-    auto it = std::lower_bound(cells.begin(), cells.end(), c);
-    return (it != cells.end() && *it == c) ? it - cells.begin() : -1;
-  };
+  std::vector<std::uint32_t> queue;
   for (std::size_t s = 0; s < cells.size(); ++s) {
     if (seen[s]) continue;
     std::vector<std::uint32_t> piece;
-    std::deque<std::size_t> queue{s};
+    queue.assign(1, static_cast<std::uint32_t>(s));
     seen[s] = 1;
-    while (!queue.empty()) {
-      const std::size_t i = queue.front();
-      queue.pop_front();
-      const std::uint32_t c = cells[i];
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const std::uint32_t c = cells[queue[head]];
       piece.push_back(c);
       for (std::uint32_t t = graph.offsets[c]; t < graph.offsets[c + 1]; ++t) {
-        const std::ptrdiff_t j = indexOf(graph.neighbours[t]);
-        if (j >= 0 && !seen[j]) {
+        const std::uint32_t j = position[graph.neighbours[t]];
+        if (j != kOut && !seen[j]) {
           seen[j] = 1;
-          queue.push_back(static_cast<std::size_t>(j));
+          queue.push_back(j);
         }
       }
     }
     std::sort(piece.begin(), piece.end());
     pieces.push_back(std::move(piece));
   }
+  for (std::uint32_t c : cells) position[c] = kOut;
+  // Pieces come out ordered by their smallest cell (each starts at its smallest unseen one).
   return pieces;
 }
 

@@ -338,20 +338,23 @@ void Solver::patchMembershipsAfterTopology(const std::vector<std::uint32_t>& fin
   std::vector<std::uint32_t>& rowOf = scratch_.rowOf;
   rowOf.assign(np, kNone);
   for (std::size_t k = 0; k < redoRows.size(); ++k) rowOf[redoRows[k]] = static_cast<std::uint32_t>(k);
-  std::vector<std::vector<std::uint32_t>> rows(redoRows.size()); // cluster ids per redo row
+  // {cluster, index of the particle in it} per redo row: kept clusters keep their member
+  // index, and a rebuilt cluster knows it from its own particle list.
+  std::vector<std::vector<std::array<std::uint32_t, 2>>> rows(redoRows.size());
   for (std::size_t k = 0; k < redoRows.size(); ++k) {
     const std::uint32_t p = redoRows[k];
     if (p >= oldNp) continue;
     for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m)
-      if (finalOfOld[memCluster_[m]] != kNone) rows[k].push_back(finalOfOld[memCluster_[m]]);
+      if (finalOfOld[memCluster_[m]] != kNone) rows[k].push_back({finalOfOld[memCluster_[m]], memLocal_[m]});
   }
   for (std::size_t c = 0; c < clusters_.size(); ++c) {
     if (!dirty[c]) continue;
-    for (std::uint32_t p : clusters_[c].particles) {
-      if (rowOf[p] == kNone)
-        throw std::logic_error("topology change: a rebuilt cluster holds particle " + std::to_string(p) +
+    const auto& ps = clusters_[c].particles;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      if (rowOf[ps[i]] == kNone)
+        throw std::logic_error("topology change: a rebuilt cluster holds particle " + std::to_string(ps[i]) +
                                " whose row was not scheduled");
-      rows[rowOf[p]].push_back(static_cast<std::uint32_t>(c));
+      rows[rowOf[ps[i]]].push_back({static_cast<std::uint32_t>(c), static_cast<std::uint32_t>(i)});
     }
   }
   for (auto& r : rows) std::sort(r.begin(), r.end());
@@ -384,9 +387,7 @@ void Solver::patchMembershipsAfterTopology(const std::vector<std::uint32_t>& fin
         }
         continue;
       }
-      for (std::uint32_t c : rows[rowOf[p]]) {
-        const auto& ps = clusters_[c].particles;
-        const auto k = static_cast<std::uint32_t>(std::lower_bound(ps.begin(), ps.end(), p) - ps.begin());
+      for (const auto& [c, k] : rows[rowOf[p]]) {
         cl[o] = c;
         loc[o] = k;
         q[o] = clusters_[c].q[k];
