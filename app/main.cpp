@@ -24,7 +24,7 @@ int runInspect(const std::string& volumePath, bool json, long long maxVoxels) {
   const auto volume = incise::volumes::readVolume(volumePath, ro);
   const auto stats = incise::volumes::computeStats(volume);
   if (json)
-    std::cout << incise::volumes::inspectJson(volume, stats).dump(2) << '\n';
+    std::cout << incise::volumes::inspectJson(volume, stats).dump(2, ' ', false, nlohmann::json::error_handler_t::replace) << '\n';
   else
     std::cout << incise::volumes::inspectText(volume, stats);
   return 0;

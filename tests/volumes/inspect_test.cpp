@@ -65,3 +65,20 @@ TEST(Inspect, JsonAndTextCarryEveryInfoField) {
                         "suggested iso"})
     EXPECT_NE(t.find(k), std::string::npos) << k;
 }
+
+TEST(Inspect, JsonOfNonUtf8StringsIsValid) {
+  Volume v = ramp100();
+  v.info.modality = std::string("M\xff\xfeR");
+  v.info.warnings.push_back(std::string("series \xc3(\x80 ok \xe2\x82\xac"));
+  const std::string text = inspectJson(v, computeStats(v)).dump();
+  const nlohmann::json back = nlohmann::json::parse(text);
+  EXPECT_EQ(back["modality"], "M??R");
+  EXPECT_EQ(back["warnings"].back(), "series ?(? ok \xe2\x82\xac"); // valid UTF-8 (the euro) kept
+}
+
+TEST(Inspect, LeftHandedIsReported) {
+  Volume v = ramp100();
+  EXPECT_EQ(inspectJson(v, computeStats(v))["left_handed"], false);
+  v.info.leftHanded = true;
+  EXPECT_NE(inspectText(v, computeStats(v)).find("left-handed:       yes"), std::string::npos);
+}

@@ -109,3 +109,39 @@ TEST(MetaImageReader, BadHeadersAreInputErrors) {
       EXPECT_THROW(readVolume(p), incise::InputError) << text;
     }
 }
+
+TEST(MetaImageReader, EmptyOrAbsurdFieldsAreInputErrors) {
+  const std::string p = tmpPath("absurd.mha");
+  struct Case {
+    std::string text, expect;
+  };
+  const std::string tail = "ElementType = MET_USHORT\nElementDataFile = LOCAL\n";
+  for (const Case& c : {
+           Case{"NDims =\nDimSize = 3 2 2\n" + tail, "NDims"},
+           Case{"NDims = 3.5\nDimSize = 3 2 2\n" + tail, "NDims"},
+           Case{"NDims = 3\nDimSize = 3 2 1e300\n" + tail, "DimSize"},
+           Case{"NDims = 3\nDimSize = 3 2 nan\n" + tail, "DimSize"},
+           Case{"NDims = 3\nDimSize = 3 2 2\nOffset = 1e308 0 0\n" + tail, "origin"},
+           Case{"NDims = 3\nDimSize = 3 2 2\nElementSpacing = 1e-30 1 1\n" + tail, "spacing"},
+           Case{"NDims = 3\nDimSize = 3 2 2\nHeaderSize =\nElementType = MET_USHORT\n"
+                "ElementDataFile = x.raw\n", "HeaderSize"},
+           Case{"NDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\n"
+                "ElementDataFile = s%d.raw a b\n", "ElementDataFile"},
+       }) {
+    writeFile(p, cat(c.text, voxels(false)));
+    const std::string m = inputErrorOf([&] { readVolume(p); });
+    EXPECT_NE(m.find(c.expect), std::string::npos) << c.text << "\n" << m;
+  }
+}
+
+TEST(MetaImageReader, DimsLargerThanTheFileAreRefusedBeforeAllocating) {
+  const std::string p = tmpPath("storm.mha");
+  const std::string text = "NDims = 3\nDimSize = 1000 1000 500\nElementType = MET_USHORT\n"
+                           "ElementDataFile = LOCAL\n";
+  writeFile(p, cat(text, voxels(false)));
+  std::string m = inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("truncated"), std::string::npos) << m;
+  writeFile(p, cat("CompressedData = True\n" + text, zlibCompress(voxels(false))));
+  m = inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("cannot inflate"), std::string::npos) << m;
+}

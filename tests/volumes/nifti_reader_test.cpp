@@ -1,4 +1,5 @@
 // NIfTI reader: files written byte by byte with known voxels and transforms.
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -288,4 +289,97 @@ TEST(NiftiReader, NotANiftiFile) {
   const std::string p = tmpPath("garbage.nii");
   writeFile(p, Bytes(400, 7));
   EXPECT_THROW(readVolume(p), incise::InputError);
+}
+
+TEST(NiftiReader, DimsLargerThanTheFileAreRefusedBeforeAllocating) {
+  // 1000x1000x500 int16 is 1 GB; the file is only the 352-byte header.
+  NiftiHeader h;
+  h.dim = {3, 1000, 1000, 500, 1, 1, 1, 1};
+  const std::string p = tmpPath("storm.nii");
+  writeFile(p, niftiHeaderBytes(h));
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string m = inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("holds 352 bytes"), std::string::npos) << m;
+  EXPECT_NE(m.find(p), std::string::npos) << m;
+  // The same header gzipped: 352 compressed bytes cannot inflate to 1 GB.
+  const std::string gz = tmpPath("storm.nii.gz");
+  writeGz(gz, niftiHeaderBytes(h));
+  m = inputErrorOf([&] { readVolume(gz); });
+  EXPECT_NE(m.find("cannot inflate"), std::string::npos) << m;
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_LT(seconds, 0.5); // no 1 GB buffer was zero-filled
+}
+
+TEST(NiftiReader, VoxOffsetBeyondTheFileIsAnInputError) {
+  for (float offset : {4e9f, 1e10f, 1e30f}) {
+    Bytes b = int16Volume(NiftiHeader{});
+    poke<float>(b, 108, offset, false);
+    const std::string p = tmpPath("far_offset.nii");
+    writeFile(p, b);
+    std::string m = inputErrorOf([&] { readVolume(p); });
+    EXPECT_NE(m.find("vox_offset"), std::string::npos) << m;
+    const std::string gz = tmpPath("far_offset.nii.gz");
+    writeGz(gz, b);
+    m = inputErrorOf([&] { readVolume(gz); });
+    EXPECT_NE(m.find("vox_offset"), std::string::npos) << m;
+  }
+}
+
+TEST(NiftiReader, GzipStreamEndingEarlyIsAnInputError) {
+  Bytes b = int16Volume(NiftiHeader{});
+  b.resize(b.size() - 10);
+  const std::string gz = tmpPath("short_stream.nii.gz");
+  writeGz(gz, b);
+  const std::string m = inputErrorOf([&] { readVolume(gz); });
+  EXPECT_NE(m.find("truncated"), std::string::npos) << m;
+}
+
+TEST(NiftiReader, SpacingOutsideTheSaneRangeIsAnInputError) {
+  for (float pix : {1e-30f, 1e-6f, 1e6f}) {
+    NiftiHeader h;
+    h.pixdim = {1, pix, 1, 1, 1, 1, 1, 1};
+    const std::string p = tmpPath("tiny_pixdim.nii");
+    writeFile(p, int16Volume(h));
+    const std::string m = inputErrorOf([&] { readVolume(p); });
+    EXPECT_NE(m.find("spacing"), std::string::npos) << pix << ": " << m;
+    EXPECT_NE(m.find("pixdim"), std::string::npos) << m;
+  }
+}
+
+TEST(NiftiReader, QuaternionFarFromUnitIsAnInputError) {
+  NiftiHeader h;
+  h.qformCode = 1;
+  h.qb = 1e30f;
+  const std::string p = tmpPath("big_quaternion.nii");
+  writeFile(p, int16Volume(h));
+  const std::string m = inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("quatern"), std::string::npos) << m;
+}
+
+TEST(NiftiReader, QuaternionJustOverUnitIsNormalised) {
+  // b^2 + c^2 + d^2 a few float round-offs above 1 (a 180 degree rotation written in float).
+  NiftiHeader h;
+  h.qformCode = 1;
+  h.qb = 0.577351f;
+  h.qc = 0.577351f;
+  h.qd = 0.577351f;
+  const std::string p = tmpPath("unit_quaternion.nii");
+  writeFile(p, int16Volume(h));
+  Volume v = readVolume(p);
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(v.info.spacing[a], 1.0, 1e-6) << a;
+}
+
+TEST(NiftiReader, QfacMinusOneIsLeftHanded) {
+  NiftiHeader h;
+  h.qformCode = 1;
+  EXPECT_FALSE(readVolume([&] {
+                 const std::string p = tmpPath("qfac_plus.nii");
+                 writeFile(p, int16Volume(h));
+                 return p;
+               }()).info.leftHanded);
+  h.pixdim[0] = -1; // qfac
+  const std::string p = tmpPath("qfac_minus.nii");
+  writeFile(p, int16Volume(h));
+  EXPECT_TRUE(readVolume(p).info.leftHanded);
 }

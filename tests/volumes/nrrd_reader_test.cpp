@@ -122,3 +122,51 @@ TEST(NrrdReader, BadFilesAreInputErrors) {
     EXPECT_THROW(readVolume(p), incise::InputError) << h;
   }
 }
+
+TEST(NrrdReader, EmptyOrAbsurdFieldsAreInputErrors) {
+  const std::string p = tmpPath("absurd.nrrd");
+  struct Case {
+    std::string text, expect;
+  };
+  for (const Case& c : {
+           Case{header("RAS", "endian: little\nencoding: raw\nline skip:\n\n"), "line skip"},
+           Case{header("RAS", "endian: little\nencoding: raw\nbyte skip: x\n\n"), "byte skip"},
+           Case{"NRRD0004\ntype: int\ndimension:\nsizes: 2 3 2\nendian: little\nencoding: raw\n\n",
+                "dimension"},
+           Case{"NRRD0004\ntype: int\ndimension: 3\nsizes: 2 3 1e300\nendian: little\nencoding: raw\n\n",
+                "sizes"},
+           Case{"NRRD0004\ntype: int\ndimension: 3\nsizes: 2 3 2\nspacings: 1 NaN 1\nendian: little\n"
+                "encoding: raw\n\n",
+                "spacings"},
+           Case{"NRRD0004\ntype: int\ndimension: 3\nsizes: 2 3 2\nspacings: 1 1e-9 1\nendian: little\n"
+                "encoding: raw\n\n",
+                "spacing"},
+           Case{header("RAS", "endian: little\nencoding: raw\ndata file: s%d.raw 0 z\n\n"), "data file"},
+       }) {
+    writeFile(p, cat(c.text, voxels(false)));
+    const std::string m = inputErrorOf([&] { readVolume(p); });
+    EXPECT_NE(m.find(c.expect), std::string::npos) << c.text << "\n" << m;
+  }
+}
+
+TEST(NrrdReader, DimsLargerThanTheFileAreRefusedBeforeAllocating) {
+  const std::string p = tmpPath("storm.nrrd");
+  const std::string text = "NRRD0004\ntype: short\ndimension: 3\nsizes: 1000 1000 500\n"
+                           "endian: little\nencoding: ";
+  writeFile(p, cat(text + "raw\n\n", voxels(false)));
+  std::string m = inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("truncated"), std::string::npos) << m;
+  writeFile(p, cat(text + "gzip\n\n", gzipCompress(voxels(false))));
+  m = inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("cannot inflate"), std::string::npos) << m;
+}
+
+TEST(NrrdReader, LeftHandedSpaceIsReportedInInfo) {
+  const std::string p = tmpPath("handed.nrrd");
+  writeFile(p, cat(header("3D-left-handed", "endian: little\nencoding: raw\n\n"), voxels(false)));
+  // space directions (0,1.5,0) (2,0,0) (0,0.5,3) already mirror (det < 0); negating y in a
+  // left-handed space mirrors them back.
+  EXPECT_FALSE(readVolume(p).info.leftHanded);
+  writeFile(p, cat(header("RAS", "endian: little\nencoding: raw\n\n"), voxels(false)));
+  EXPECT_TRUE(readVolume(p).info.leftHanded);
+}

@@ -12,6 +12,8 @@
 
 #include <zlib.h>
 
+#include "incise/base/error.h"
+
 namespace incise::volumes::testing {
 
 using Bytes = std::vector<unsigned char>;
@@ -19,6 +21,17 @@ using Bytes = std::vector<unsigned char>;
 inline std::string tmpPath(const std::string& name) {
   std::filesystem::create_directories(INCISE_TEST_TMP);
   return std::string(INCISE_TEST_TMP) + "/" + name;
+}
+
+/// The message of the InputError @p f throws, or "(no InputError)"; any other exception
+/// escapes and fails the test (it would be exit code 1, an internal error).
+template <class F> std::string inputErrorOf(F&& f) {
+  try {
+    f();
+  } catch (const incise::InputError& e) {
+    return e.what();
+  }
+  return "(no InputError)";
 }
 
 inline void writeFile(const std::string& path, const Bytes& b) {

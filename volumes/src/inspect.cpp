@@ -119,20 +119,22 @@ VolumeStats computeStats(const Volume& volume) {
 nlohmann::json inspectJson(const Volume& volume, const VolumeStats& stats) {
   const VolumeInfo& i = volume.info;
   nlohmann::json j;
-  j["source"] = i.source;
-  j["format"] = i.format;
+  j["source"] = detail::validUtf8(i.source);
+  j["format"] = detail::validUtf8(i.format);
   j["dims"] = i.dims;
   j["spacing_mm"] = i.spacing;
   j["direction"] = i.direction;
   j["origin_mm"] = i.origin;
   j["index_to_world"] = i.indexToWorld;
+  j["left_handed"] = i.leftHanded;
   j["world_frame"] = "RAS (NIfTI scanner frame; DICOM, MetaImage and NRRD LPS converted)";
-  j["data_type"] = i.dataType;
-  j["units"] = i.units;
-  j["modality"] = i.modality;
+  j["data_type"] = detail::validUtf8(i.dataType);
+  j["units"] = detail::validUtf8(i.units);
+  j["modality"] = detail::validUtf8(i.modality);
   j["background"] = i.background;
   j["non_finite_voxels"] = i.nonFiniteVoxels;
-  j["warnings"] = i.warnings;
+  j["warnings"] = nlohmann::json::array();
+  for (const std::string& w : i.warnings) j["warnings"].push_back(detail::validUtf8(w));
   j["active_voxels"] = gridOf(volume) ? gridOf(volume)->activeVoxelCount() : 0;
   const WorldBox b = worldBounds(volume);
   j["world_bounds_mm"] = {{"min", b.min}, {"max", b.max}};
@@ -172,6 +174,7 @@ std::string inspectText(const Volume& volume, const VolumeStats& stats) {
     << "origin (mm):       " << vec(i.origin) << "\n"
     << "direction:         " << vec(i.direction) << " (row-major, columns = i j k axes)\n"
     << "index to world:    " << vec(i.indexToWorld) << " (row-major 4x4, mm)\n"
+    << "left-handed:       " << (i.leftHanded ? "yes (the matrix mirrors)" : "no") << "\n"
     << "world frame:       RAS\n"
     << "data type:         " << i.dataType << "\n"
     << "units:             " << i.units << "\n"

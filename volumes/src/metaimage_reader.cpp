@@ -53,10 +53,8 @@ Volume readMetaImage(const std::string& path, const ReadOptions& options) {
     return v && (lower(*v) == "true" || *v == "1");
   };
 
-  const int ndims = get("NDims") ? int(numbers("NDims").at(0)) : 0;
-  if (ndims < 2 || ndims > 4)
-    throw InputError(path + ": NDims is " + std::to_string(ndims) +
-                     "; only 2-D, 3-D (and the first volume of 4-D) images are supported");
+  if (!get("NDims")) throw InputError(path + ": the header has no NDims; add 'NDims = 3'");
+  const int ndims = int(parseInteger(path, "NDims", *get("NDims"), 2, 4));
   if (!get("DimSize")) throw InputError(path + ": the header has no DimSize");
   std::vector<double> ds = numbers("DimSize");
   if (int(ds.size()) != ndims)
@@ -66,7 +64,7 @@ Volume readMetaImage(const std::string& path, const ReadOptions& options) {
   raw.info.source = path;
   raw.info.format = "metaimage";
   std::array<std::int64_t, 3> dims{1, 1, 1};
-  for (int a = 0; a < std::min(ndims, 3); ++a) dims[a] = static_cast<std::int64_t>(ds[a]);
+  for (int a = 0; a < std::min(ndims, 3); ++a) dims[a] = toDim(path, "DimSize[" + std::to_string(a) + "]", ds[a]);
   if (ndims == 4 && ds[3] > 1)
     raw.info.warnings.push_back("4-D image; only the first volume is read");
   if (const std::string* ch = get("ElementNumberOfChannels"); ch && trim(*ch) != "1")
@@ -150,7 +148,7 @@ Volume readMetaImage(const std::string& path, const ReadOptions& options) {
     where.files = {path};
     where.byteSkip = static_cast<std::int64_t>(dataOffset);
   } else {
-    if (const std::string* hs = get("HeaderSize")) where.byteSkip = static_cast<std::int64_t>(parseNumbers(path, "HeaderSize", *hs).at(0));
+    if (const std::string* hs = get("HeaderSize")) where.byteSkip = parseInteger(path, "HeaderSize", *hs, -1, INT64_MAX / 2);
     std::istringstream ss(df);
     std::vector<std::string> parts;
     for (std::string p; ss >> p;) parts.push_back(p);
@@ -161,8 +159,11 @@ Volume readMetaImage(const std::string& path, const ReadOptions& options) {
       for (std::string name; std::getline(again, name);)
         if (!trim(name).empty()) where.files.push_back(relativeTo(path, trim(name)));
     } else if (parts.size() >= 3 && df.find('%') != std::string::npos) {
-      const long first = std::stol(parts[1]), last = std::stol(parts[2]);
-      const long step = parts.size() >= 4 ? std::stol(parts[3]) : 1;
+      const long first = long(parseInteger(path, "ElementDataFile first index", parts[1], 0, 1 << 30));
+      const long last = long(parseInteger(path, "ElementDataFile last index", parts[2], 0, 1 << 30));
+      const long step = parts.size() >= 4 ? long(parseInteger(path, "ElementDataFile index step",
+                                                              parts[3], -(1 << 30), 1 << 30))
+                                          : 1;
       if (step == 0 || (last - first) / step > 100000 || (last - first) / step < 0)
         throw InputError(path + ": ElementDataFile pattern range '" + df + "' is invalid");
       for (long i = first; step > 0 ? i <= last : i >= last; i += step)
@@ -171,7 +172,6 @@ Volume readMetaImage(const std::string& path, const ReadOptions& options) {
       where.files = {relativeTo(path, df)};
     }
   }
-  raw.bytes.resize(std::size_t(dims[0] * dims[1] * dims[2]) * sampleSize(raw.type));
   readDataFiles(path, where, raw);
   return buildVolume(std::move(raw));
 }

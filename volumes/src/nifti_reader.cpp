@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstring>
 #include <memory>
-#include <sys/stat.h>
 
 #include <zlib.h>
 
@@ -51,10 +50,28 @@ struct Reader {
   }
 };
 
-std::array<double, 16> qformMatrix(const Reader& r, const std::array<double, 3>& pix, double qfac) {
-  const double b = r.get<float>(256), c = r.get<float>(260), d = r.get<float>(264);
-  double a = 1.0 - (b * b + c * c + d * d);
-  a = a < 1e-7 ? 0.0 : std::sqrt(a); // nifti1_io: a tiny negative value is rounding, a = 0
+std::array<double, 16> qformMatrix(const std::string& path, const Reader& r,
+                                   const std::array<double, 3>& pix, double qfac) {
+  double b = r.get<float>(256), c = r.get<float>(260), d = r.get<float>(264);
+  const double bcd = b * b + c * c + d * d;
+  // (b, c, d) is the vector part of a unit quaternion: its squared length is at most 1. A
+  // little over 1 is float round-off (nifti1_io then normalises it and takes a = 0); much
+  // more is a corrupt header that would scale the axes by the excess.
+  if (!std::isfinite(bcd) || bcd > 1.0 + 1e-4)
+    throw InputError(path + ": the qform quaternion (quatern_b, c, d) = (" + std::to_string(b) +
+                     ", " + std::to_string(c) + ", " + std::to_string(d) +
+                     ") has b^2+c^2+d^2 > 1, so it is not a rotation; fix the qform or set "
+                     "qform_code to 0");
+  double a = 1.0 - bcd;
+  if (a < 1e-7) {
+    const double n = 1.0 / std::sqrt(bcd);
+    b *= n;
+    c *= n;
+    d *= n;
+    a = 0.0;
+  } else {
+    a = std::sqrt(a);
+  }
   const double R[9] = {a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c),
                        2 * (b * c + a * d), a * a + c * c - b * b - d * d, 2 * (c * d - a * b),
                        2 * (b * d - a * c), 2 * (c * d + a * b), a * a + d * d - c * c - b * b};
@@ -157,7 +174,7 @@ Volume readNifti(const std::string& path, const ReadOptions& options) {
   std::array<double, 16> q{};
   if (qcode > 0) {
     checkPixdim();
-    q = qformMatrix(r, pix, qfac);
+    q = qformMatrix(path, r, pix, qfac);
   }
   if (scode > 0) {
     for (int row = 0; row < 3; ++row)
@@ -188,18 +205,56 @@ Volume readNifti(const std::string& path, const ReadOptions& options) {
   }
 
   // Voxel data from vox_offset (at least 352: the header plus the 4-byte extension flag).
+  // Every size is checked against the file before anything is allocated: exactly for a
+  // plain file, and against zlib's largest compression ratio for a gzip file, whose data
+  // buffer then grows as the stream delivers it.
   const double voxOffset = r.get<float>(108);
   if (!std::isfinite(voxOffset) || voxOffset < 348)
     throw InputError(path + ": vox_offset is " + std::to_string(voxOffset) +
                      "; it must be at least 348");
-  const std::size_t offset = static_cast<std::size_t>(voxOffset);
-  std::vector<unsigned char> skip(offset - sizeof hdr);
-  if (gzReadAll(path, f.get(), skip.data(), skip.size()) < skip.size())
-    throw InputError(path + ": the file ends before vox_offset " + std::to_string(offset) +
-                     "; the file is truncated");
-  const std::size_t expected = std::size_t(dims[0] * dims[1] * dims[2]) * sampleSize(raw.type);
-  raw.bytes.resize(expected);
-  const std::size_t data = gzReadAll(path, f.get(), raw.bytes.data(), expected);
+  const std::uint64_t fileBytes = fileSizeOf(path);
+  const bool gzipped = gzdirect(f.get()) == 0;
+  const std::uint64_t limit = gzipped ? maxInflatedSize(fileBytes) : fileBytes;
+  const std::uint64_t expected =
+      std::uint64_t(dims[0]) * std::uint64_t(dims[1]) * std::uint64_t(dims[2]) *
+      std::uint64_t(sampleSize(raw.type));
+  if (voxOffset > double(limit))
+    throw InputError(path + ": vox_offset is " + std::to_string(voxOffset) + " but the file " +
+                     (gzipped ? "cannot inflate to more than " + std::to_string(limit)
+                              : "holds " + std::to_string(fileBytes)) +
+                     " bytes; fix vox_offset (usually 352)");
+  const std::uint64_t offset = static_cast<std::uint64_t>(voxOffset);
+  if (offset + expected > limit)
+    throw InputError(path + ": " + describeSize(raw.dims, raw.type) + " from vox_offset " +
+                     std::to_string(offset) + ", but the file " +
+                     (gzipped ? "(gzip, " + std::to_string(fileBytes) +
+                                    " bytes) cannot inflate to that much"
+                              : "holds " + std::to_string(fileBytes) + " bytes, " +
+                                    std::to_string(fileBytes > offset ? fileBytes - offset : 0) +
+                                    " bytes after vox_offset") +
+                     "; the header's dim or datatype is wrong, or the file is truncated");
+  {
+    unsigned char skip[1 << 16];
+    std::uint64_t left = offset - sizeof hdr;
+    while (left > 0) {
+      const std::size_t n = std::size_t(std::min<std::uint64_t>(left, sizeof skip));
+      if (gzReadAll(path, f.get(), skip, n) < n)
+        throw InputError(path + ": the file ends before vox_offset " + std::to_string(offset) +
+                         "; the file is truncated");
+      left -= n;
+    }
+  }
+  // A plain file was checked to hold the data; a gzip stream may still end early, so its
+  // buffer grows by kGrowChunk as the bytes arrive.
+  std::size_t data = 0;
+  while (data < expected) {
+    const std::size_t want = gzipped ? std::size_t(std::min<std::uint64_t>(expected, data + kGrowChunk))
+                                     : std::size_t(expected);
+    raw.bytes.resize(want);
+    const std::size_t n = gzReadAll(path, f.get(), raw.bytes.data() + data, want - data);
+    data += n;
+    if (data < want) break;
+  }
   if (data < expected)
     throw InputError(path + ": " + describeSize(raw.dims, raw.type) + " but the file holds " +
                      std::to_string(data) + " bytes after the " + std::to_string(offset) +

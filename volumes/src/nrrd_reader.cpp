@@ -114,7 +114,7 @@ Volume readNrrd(const std::string& path, const ReadOptions& options) {
   raw.info.source = path;
   raw.info.format = "nrrd";
   raw.type = parseType(path, *get("type"));
-  const int dim = int(parseNumbers(path, "dimension", *get("dimension")).at(0));
+  const int dim = int(parseInteger(path, "dimension", *get("dimension"), 1, 16));
   std::vector<double> sizes = parseNumbers(path, "sizes", *get("sizes"));
   if (dim < 2 || dim > 4 || int(sizes.size()) != dim)
     throw InputError(path + ": dimension " + std::to_string(dim) + " with " +
@@ -137,7 +137,7 @@ Volume readNrrd(const std::string& path, const ReadOptions& options) {
     throw InputError(path + ": only volumes whose leading 2 or 3 axes are spatial are "
                             "supported (vector or multi-component data is not)");
   std::array<std::int64_t, 3> dims{1, 1, 1};
-  for (std::size_t a = 0; a < spatial.size(); ++a) dims[a] = std::int64_t(sizes[a]);
+  for (std::size_t a = 0; a < spatial.size(); ++a) dims[a] = toDim(path, "sizes[" + std::to_string(a) + "]", sizes[a]);
   bool extraVolumes = false;
   for (int a = int(spatial.size()); a < dim; ++a)
     if (sizes[a] > 1) extraVolumes = true;
@@ -167,13 +167,16 @@ Volume readNrrd(const std::string& path, const ReadOptions& options) {
     if (const std::string* s = get("spacings")) {
       std::vector<double> v;
       std::istringstream ss(*s);
-      for (std::string t; ss >> t;) v.push_back(lower(t) == "nan" ? 1.0 : parseNumbers(path, "spacings", t).at(0));
+      // NaN marks an axis without spacing; a spatial axis needs one, so it is refused below.
+      for (std::string t; ss >> t;)
+        v.push_back(lower(t) == "nan" ? std::nan("") : parseNumbers(path, "spacings", t).at(0));
       for (std::size_t a = 0; a < spatial.size() && a < v.size(); ++a) sp[a] = v[a];
     }
     for (int a = 0; a < 3; ++a) {
       if (!std::isfinite(sp[a]) || sp[a] <= 0)
-        throw InputError(path + ": spacing along axis " + std::to_string(a) + " is " +
-                         std::to_string(sp[a]) + "; voxel spacing must be a positive number of mm");
+        throw InputError(path + ": 'spacings' gives " + std::to_string(sp[a]) + " along axis " +
+                         std::to_string(a) +
+                         "; a spatial axis needs a positive, finite spacing in mm");
       m[a * 4 + a] = sp[a];
     }
   }
@@ -216,8 +219,8 @@ Volume readNrrd(const std::string& path, const ReadOptions& options) {
   if (enc == "gzip" || enc == "gz") where.compressed = true;
   else if (enc != "raw")
     throw InputError(path + ": encoding '" + enc + "' is not supported; use raw or gzip");
-  if (const std::string* bs = get("byte skip")) where.byteSkip = std::int64_t(parseNumbers(path, "byte skip", *bs).at(0));
-  if (const std::string* ls = get("line skip")) where.lineSkip = int(parseNumbers(path, "line skip", *ls).at(0));
+  if (const std::string* bs = get("byte skip")) where.byteSkip = parseInteger(path, "byte skip", *bs, -1, INT64_MAX / 2);
+  if (const std::string* ls = get("line skip")) where.lineSkip = int(parseInteger(path, "line skip", *ls, 0, 1 << 30));
   if (where.byteSkip < -1 || (where.byteSkip == -1 && where.compressed))
     throw InputError(path + ": byte skip must be >= 0 (or -1 for raw data)");
   if (const std::string* df = get("data file")) {
@@ -227,8 +230,11 @@ Volume readNrrd(const std::string& path, const ReadOptions& options) {
     if (!parts.empty() && parts[0] == "LIST") {
       for (const std::string& n : listFiles) where.files.push_back(relativeTo(path, n));
     } else if (parts.size() >= 3 && df->find('%') != std::string::npos) {
-      const long first = std::stol(parts[1]), last = std::stol(parts[2]);
-      const long step = parts.size() >= 4 ? std::stol(parts[3]) : 1;
+      const long first = long(parseInteger(path, "data file first index", parts[1], -(1 << 30), 1 << 30));
+      const long last = long(parseInteger(path, "data file last index", parts[2], -(1 << 30), 1 << 30));
+      const long step = parts.size() >= 4 ? long(parseInteger(path, "data file index step",
+                                                              parts[3], -(1 << 30), 1 << 30))
+                                          : 1;
       if (step == 0 || (last - first) / step < 0 || (last - first) / step > 100000)
         throw InputError(path + ": data file range in '" + *df + "' is invalid");
       for (long i = first; step > 0 ? i <= last : i >= last; i += step)
@@ -249,7 +255,6 @@ Volume readNrrd(const std::string& path, const ReadOptions& options) {
       where.byteSkip = std::int64_t(dataOffset);
     }
   }
-  raw.bytes.resize(std::size_t(dims[0] * dims[1] * dims[2]) * sampleSize(raw.type));
   readDataFiles(path, where, raw);
   return buildVolume(std::move(raw));
 }

@@ -39,8 +39,14 @@ struct RawVolume {
 std::int64_t checkDims(const std::string& path, const std::array<std::int64_t, 3>& dims,
                        const ReadOptions& options);
 
-/// Validates the matrix (finite, non-singular, non-zero spacing), fills the geometry fields of
-/// @p info and returns an OpenVDB transform for it. Throws InputError naming @p path.
+/// Sane limits for a header's geometry, in mm: outside them the header is corrupt.
+constexpr double kMinSpacingMm = 1e-4;
+constexpr double kMaxSpacingMm = 1e4;
+constexpr double kMaxOriginMm = 1e6;
+
+/// Validates the matrix (finite, non-singular, spacing within kMinSpacingMm..kMaxSpacingMm,
+/// origin within kMaxOriginMm), fills the geometry fields of @p info (leftHanded included)
+/// and returns an OpenVDB transform for it. Throws InputError naming @p path.
 openvdb::math::Transform::Ptr makeTransform(const std::string& path,
                                             const std::array<double, 16>& indexToWorld,
                                             VolumeInfo& info);
@@ -67,16 +73,36 @@ void lpsToRas(std::array<double, 16>& m);
 
 // --- text and file helpers ---
 std::string trim(const std::string& s);
+/// @p s with every byte that is not part of a well-formed UTF-8 sequence replaced by '?':
+/// file headers (DICOM strings above all) may hold any bytes, and JSON output needs UTF-8.
+std::string validUtf8(const std::string& s);
 std::string lower(std::string s);
 /// Parses every whitespace/comma separated number in @p s; throws InputError naming @p what.
 std::vector<double> parseNumbers(const std::string& path, const std::string& what,
                                  const std::string& s);
+/// The first number of @p s as an integer in [lo, hi]; throws InputError naming @p path and
+/// @p what when the field is empty, not a whole number or out of range.
+std::int64_t parseInteger(const std::string& path, const std::string& what, const std::string& s,
+                          std::int64_t lo, std::int64_t hi);
+/// @p v (a size read from a header) as a voxel count along one axis; throws InputError naming
+/// @p what unless it is a whole number in [1, 2^31).
+std::int64_t toDim(const std::string& path, const std::string& what, double v);
+/// Size of the file in bytes; throws InputError if it cannot be opened.
+std::uint64_t fileSizeOf(const std::string& path);
+/// zlib's largest compression ratio is about 1032:1, so @p packedBytes of deflate data can
+/// hold at most this many bytes; a header declaring more is refused before allocation.
+std::uint64_t maxInflatedSize(std::uint64_t packedBytes);
+/// Bytes a reader allocates at once for data it has not seen yet; larger buffers grow as the
+/// compressed stream delivers bytes, so a lying header costs no more than the real data.
+constexpr std::size_t kGrowChunk = std::size_t(64) << 20;
 /// The whole file (or the part from @p offset) in memory; throws InputError if missing.
 std::vector<unsigned char> readFileBytes(const std::string& path, std::uint64_t offset = 0);
-/// Inflates zlib or gzip data into exactly @p expected bytes; throws InputError on short or
-/// corrupt data (naming @p path), and when more data follows than the header describes.
-void inflateInto(const std::string& path, const unsigned char* in, std::size_t inSize,
-                 unsigned char* out, std::size_t expected, bool allowExtra = false);
+/// Inflates zlib or gzip data and appends exactly @p expected bytes to @p out, growing it as
+/// the data arrives (never more than kGrowChunk ahead of what was inflated); throws
+/// InputError on short or corrupt data (naming @p path), and when more data follows than the
+/// header describes (unless @p allowExtra).
+void inflateAppend(const std::string& path, const unsigned char* in, std::size_t inSize,
+                   std::vector<unsigned char>& out, std::size_t expected, bool allowExtra = false);
 /// "header says 64x64x93 int16 (761856 bytes)".
 std::string describeSize(const std::array<int, 3>& dims, SampleType t);
 /// Resolves a data file named in a header relative to the header's folder.
@@ -93,8 +119,9 @@ struct DataFiles {
   bool attached = false;          ///< the data follows the header in the same file
   bool allowExtra = false;        ///< more data than one volume is fine (4-D: first volume)
 };
-/// Reads exactly raw.bytes.size() bytes from @p where into raw.bytes, with errors that name
-/// the file and compare the header's size with what the file holds.
+/// Fills raw.bytes with the dims * sampleSize(type) bytes @p where describes. Every file's
+/// size is checked against the header before anything is allocated (compressed data grows as
+/// it inflates), with errors that name the file and compare the header's size with the file.
 void readDataFiles(const std::string& headerPath, const DataFiles& where, RawVolume& raw);
 
 // --- readers (each in its own source file) ---

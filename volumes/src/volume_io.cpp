@@ -82,12 +82,31 @@ openvdb::math::Transform::Ptr makeTransform(const std::string& path,
     if (!(s[c] > 0))
       throw InputError(path + ": voxel spacing along axis " + std::to_string(c) +
                        " is zero; fix the spacing field of the header");
+    // Beyond this range a header is corrupt (no scanner makes 0.1 um or 10 m voxels), and
+    // later geometry (meshing, inverse maps) would lose all precision.
+    if (s[c] < kMinSpacingMm || s[c] > kMaxSpacingMm) {
+      std::ostringstream msg;
+      msg << path << ": voxel spacing along axis " << c << " is " << s[c]
+          << " mm, outside the sane range " << kMinSpacingMm << " to " << kMaxSpacingMm
+          << " mm; fix the spacing (pixdim, ElementSpacing, spacings or space directions) "
+             "field of the header";
+      throw InputError(msg.str());
+    }
   }
+  for (int r = 0; r < 3; ++r)
+    if (std::fabs(m[r * 4 + 3]) > kMaxOriginMm) {
+      std::ostringstream msg;
+      msg << path << ": the origin's " << "xyz"[r] << " coordinate is " << m[r * 4 + 3]
+          << " mm, beyond the sane limit of " << kMaxOriginMm
+          << " mm; fix the origin (offset, qoffset, srow or space origin) field of the header";
+      throw InputError(msg.str());
+    }
   const double det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8]) +
                      m[2] * (m[4] * m[9] - m[5] * m[8]);
   if (!(std::fabs(det) > 1e-6 * s[0] * s[1] * s[2]))
     throw InputError(path + ": the orientation matrix is singular (two voxel axes are "
                             "parallel); fix the orientation/direction fields of the header");
+  info.leftHanded = det < 0;
   info.spacing = s;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) info.direction[r * 3 + c] = m[r * 4 + c] / s[c];
@@ -177,6 +196,42 @@ std::string trim(const std::string& s) {
   return s.substr(b, e - b);
 }
 
+std::string validUtf8(const std::string& s) {
+  std::string out;
+  out.reserve(s.size());
+  const auto* p = reinterpret_cast<const unsigned char*>(s.data());
+  const std::size_t n = s.size();
+  for (std::size_t i = 0; i < n;) {
+    const unsigned char c = p[i];
+    // Sequence length and the allowed range of the second byte (RFC 3629: no overlong
+    // forms, no surrogates, nothing above U+10FFFF).
+    std::size_t len = 0;
+    unsigned char lo = 0x80, hi = 0xbf;
+    if (c < 0x80) len = 1;
+    else if (c >= 0xc2 && c <= 0xdf) len = 2;
+    else if (c == 0xe0) len = 3, lo = 0xa0;
+    else if (c >= 0xe1 && c <= 0xec) len = 3;
+    else if (c == 0xed) len = 3, hi = 0x9f;
+    else if (c >= 0xee && c <= 0xef) len = 3;
+    else if (c == 0xf0) len = 4, lo = 0x90;
+    else if (c >= 0xf1 && c <= 0xf3) len = 4;
+    else if (c == 0xf4) len = 4, hi = 0x8f;
+    bool ok = len > 0 && i + len <= n;
+    for (std::size_t k = 1; ok && k < len; ++k) {
+      const unsigned char b = p[i + k];
+      ok = k == 1 ? (b >= lo && b <= hi) : (b >= 0x80 && b <= 0xbf);
+    }
+    if (ok) {
+      out.append(s, i, len);
+      i += len;
+    } else {
+      out += '?';
+      ++i;
+    }
+  }
+  return out;
+}
+
 std::string lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
@@ -219,38 +274,53 @@ std::vector<unsigned char> readFileBytes(const std::string& path, std::uint64_t 
   return out;
 }
 
-void inflateInto(const std::string& path, const unsigned char* in, std::size_t inSize,
-                 unsigned char* out, std::size_t expected, bool allowExtra) {
+void inflateAppend(const std::string& path, const unsigned char* in, std::size_t inSize,
+                   std::vector<unsigned char>& out, std::size_t expected, bool allowExtra) {
   z_stream zs{};
   if (inflateInit2(&zs, 15 + 32) != Z_OK) // 15+32: accept zlib and gzip headers
     throw InputError(path + ": cannot initialise zlib");
   constexpr std::size_t kChunk = std::size_t(1) << 30; // zlib counts in 32-bit chunks
+  const std::size_t base = out.size();
   unsigned char extra[64];
   bool intoExtra = false, more = false;
   int rc = Z_OK;
-  while (true) {
-    const std::size_t usedIn = zs.total_in, madeOut = zs.total_out;
-    if (zs.avail_in == 0 && usedIn < inSize) {
-      zs.next_in = const_cast<unsigned char*>(in + usedIn);
-      zs.avail_in = static_cast<uInt>(std::min(inSize - usedIn, kChunk));
-    }
-    if (zs.avail_out == 0 || (intoExtra && zs.avail_out == sizeof extra)) {
-      if (madeOut < expected) {
-        zs.next_out = out + madeOut;
-        zs.avail_out = static_cast<uInt>(std::min(expected - madeOut, kChunk));
-      } else {
-        intoExtra = true;
-        zs.next_out = extra;
-        zs.avail_out = sizeof extra;
+  std::size_t usedIn = 0, madeOut = 0; // totals kept here: zs.total_* are 32-bit on some hosts
+  try {
+    while (true) {
+      if (zs.avail_in == 0 && usedIn < inSize) {
+        zs.next_in = const_cast<unsigned char*>(in + usedIn);
+        zs.avail_in = static_cast<uInt>(std::min(inSize - usedIn, kChunk));
       }
+      if (zs.avail_out == 0 || (intoExtra && zs.avail_out == sizeof extra)) {
+        if (madeOut < expected) {
+          // Grow by at most kGrowChunk (or double) beyond what has arrived.
+          if (base + madeOut == out.size()) {
+            const std::size_t step = std::max<std::size_t>(kGrowChunk, madeOut);
+            out.resize(base + std::min(expected, madeOut + step));
+          }
+          zs.next_out = out.data() + base + madeOut;
+          zs.avail_out = static_cast<uInt>(std::min(out.size() - base - madeOut, kChunk));
+        } else {
+          intoExtra = true;
+          zs.next_out = extra;
+          zs.avail_out = sizeof extra;
+        }
+      }
+      const uInt inBefore = zs.avail_in, outBefore = zs.avail_out;
+      rc = inflate(&zs, Z_NO_FLUSH);
+      usedIn += inBefore - zs.avail_in;
+      if (!intoExtra) madeOut += outBefore - zs.avail_out;
+      if (intoExtra && zs.avail_out != sizeof extra) more = true;
+      if (rc != Z_OK || more) break; // Z_BUF_ERROR: no progress possible (input ran out)
     }
-    rc = inflate(&zs, Z_NO_FLUSH);
-    if (intoExtra && zs.avail_out != sizeof extra) more = true;
-    if (rc != Z_OK || more) break; // Z_BUF_ERROR: no progress possible (input ran out)
+  } catch (...) {
+    inflateEnd(&zs);
+    throw;
   }
-  const std::size_t produced = std::min<std::size_t>(zs.total_out, expected);
+  const std::size_t produced = std::min<std::size_t>(madeOut, expected);
   const std::string zmsg = zs.msg ? zs.msg : "";
   inflateEnd(&zs);
+  out.resize(base + produced);
   if (rc != Z_STREAM_END && rc != Z_OK && rc != Z_BUF_ERROR)
     throw InputError(path + ": the compressed voxel data is corrupt (zlib: " +
                      (zmsg.empty() ? std::to_string(rc) : zmsg) + ")");
@@ -263,6 +333,40 @@ void inflateInto(const std::string& path, const unsigned char* in, std::size_t i
                      std::to_string(expected) +
                      " bytes the header describes; the header's sizes or type are wrong");
 }
+
+std::int64_t parseInteger(const std::string& path, const std::string& what, const std::string& s,
+                          std::int64_t lo, std::int64_t hi) {
+  const std::vector<double> v = parseNumbers(path, what, s);
+  if (v.empty())
+    throw InputError(path + ": field '" + what + "' is empty; give a whole number");
+  if (!(v[0] >= double(lo) && v[0] <= double(hi)) || v[0] != std::floor(v[0]))
+    throw InputError(path + ": field '" + what + "' is '" + trim(s) +
+                     "'; it must be a whole number from " + std::to_string(lo) + " to " +
+                     std::to_string(hi));
+  return static_cast<std::int64_t>(v[0]);
+}
+
+std::int64_t toDim(const std::string& path, const std::string& what, double v) {
+  if (!(v >= 1 && v <= double(INT32_MAX)) || v != std::floor(v)) {
+    std::ostringstream msg;
+    msg << path << ": " << what << " is " << v
+        << "; every size must be a whole number of voxels from 1 to " << INT32_MAX
+        << "; fix the header's size field";
+    throw InputError(msg.str());
+  }
+  return static_cast<std::int64_t>(v);
+}
+
+std::uint64_t fileSizeOf(const std::string& path) {
+  std::error_code ec;
+  const std::uintmax_t n = fs::file_size(path, ec);
+  if (ec)
+    throw InputError(path + ": cannot open the file (" + ec.message() +
+                     "); check the path and its permissions");
+  return n;
+}
+
+std::uint64_t maxInflatedSize(std::uint64_t packedBytes) { return packedBytes * 1040 + 4096; }
 
 std::string describeSize(const std::array<int, 3>& dims, SampleType t) {
   const std::uint64_t bytes =

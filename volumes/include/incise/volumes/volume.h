@@ -41,6 +41,11 @@ struct VolumeInfo {
   std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1}; ///< row-major 3x3, columns are the unit i, j, k axes in world
   std::array<double, 3> origin{0, 0, 0};    ///< world position (mm) of voxel (0,0,0)'s centre
   std::array<double, 16> indexToWorld{};    ///< row-major 4x4 affine, index -> world mm (shear kept)
+  /// The index-to-world matrix mirrors (its 3x3 part has a negative determinant: NIfTI
+  /// qfac -1, NRRD 3D-left-handed, ...). A surface extracted in index space and mapped to
+  /// world then has its winding reversed, so a mesher must flip its triangles to keep
+  /// normals pointing outwards.
+  bool leftHanded = false;
   std::string dataType;                     ///< on-disk sample type: "int16", "uint8", "float32", ...
   std::string units;                        ///< "HU" or "raw"
   std::string modality;                     ///< "CT", "MR" or "" when the file does not say
