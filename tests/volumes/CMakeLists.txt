@@ -1,6 +1,6 @@
 incise_add_test(NAME volumes_readers_test
   SOURCES volume_io_test.cpp nifti_reader_test.cpp metaimage_reader_test.cpp
-          nrrd_reader_test.cpp dicom_reader_test.cpp vdb_io_test.cpp
+          nrrd_reader_test.cpp dicom_reader_test.cpp vdb_io_test.cpp isolate_test.cpp
   LIBS incise_volumes OpenVDB::openvdb ZLIB::ZLIB)
 incise_add_test(NAME volumes_processing_test
   SOURCES phantom_test.cpp field_test.cpp inspect_test.cpp

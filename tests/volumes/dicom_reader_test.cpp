@@ -1,6 +1,9 @@
 // DICOM reader on the pydicom test files (Debian python3-pydicom) and folders built from them.
 #include <filesystem>
+#include <chrono>
+#include <cstring>
 #include <fstream>
+#include <iterator>
 
 #include <gtest/gtest.h>
 
@@ -96,4 +99,105 @@ TEST(DicomReader, SeveralSeriesTakeTheLargestAndWarn) {
   ASSERT_FALSE(v.info.warnings.empty());
   EXPECT_NE(v.info.warnings[0].find("series"), std::string::npos);
   EXPECT_THROW(readVolume(dir + "?series=1.2.3.nonexistent"), incise::InputError);
+}
+
+namespace {
+using incise::volumes::testing::Bytes;
+
+Bytes readBytes(const std::string& p) {
+  std::ifstream in(p, std::ios::binary);
+  return Bytes(std::istreambuf_iterator<char>(in), {});
+}
+
+/// Overwrites the value of the explicit-VR little-endian US element (0028,elem) of @p b.
+void patchUs(Bytes& b, std::uint16_t elem, std::uint16_t value) {
+  const unsigned char tag[8] = {0x28, 0x00, static_cast<unsigned char>(elem & 0xff),
+                                static_cast<unsigned char>(elem >> 8), 'U', 'S', 2, 0};
+  for (std::size_t i = 132; i + 10 <= b.size(); ++i)
+    if (std::memcmp(b.data() + i, tag, 8) == 0) {
+      b[i + 8] = static_cast<unsigned char>(value & 0xff);
+      b[i + 9] = static_cast<unsigned char>(value >> 8);
+      return;
+    }
+  ADD_FAILURE() << "no (0028," << std::hex << elem << ") US element";
+}
+} // namespace
+
+TEST(DicomReader, ImpossiblePixelModuleIsAnInputErrorNamingTheField) {
+  const std::string ref = kPydicom + "MR_small.dcm";
+  REQUIRE_FILE(ref);
+  struct Case {
+    std::uint16_t elem, value;
+    const char* field;
+  };
+  const std::string p = incise::volumes::testing::tmpPath("pixel_module.dcm");
+  for (const Case& c : {Case{0x0002, 0, "SamplesPerPixel"}, Case{0x0002, 12, "SamplesPerPixel"},
+                        Case{0x0100, 1, "BitsAllocated"}, Case{0x0100, 7, "BitsAllocated"},
+                        Case{0x0100, 12, "BitsAllocated"}, Case{0x0101, 20, "BitsStored"},
+                        Case{0x0101, 0, "BitsStored"}, Case{0x0102, 3, "HighBit"},
+                        Case{0x0010, 128, "PixelData"}, Case{0x0011, 0, "Rows x Columns"}}) {
+    Bytes b = readBytes(ref);
+    patchUs(b, c.elem, c.value);
+    incise::volumes::testing::writeFile(p, b);
+    const std::string m = incise::volumes::testing::inputErrorOf([&] { readVolume(p); });
+    EXPECT_NE(m.find(c.field), std::string::npos) << c.field << "=" << c.value << ": " << m;
+    EXPECT_NE(m.find(p), std::string::npos) << m;
+  }
+}
+
+TEST(DicomReader, Jpeg2000StreamDisagreeingWithRowsIsAnInputError) {
+  const std::string ref = kPydicom + "MR_small_jp2klossless.dcm";
+  REQUIRE_FILE(ref);
+  Bytes b = readBytes(ref);
+  patchUs(b, 0x0010, 80); // Rows 64 -> 80: OpenJPEG would write past its buffer
+  const std::string p = incise::volumes::testing::tmpPath("j2k_rows.dcm");
+  incise::volumes::testing::writeFile(p, b);
+  const std::string m = incise::volumes::testing::inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("JPEG 2000"), std::string::npos) << m;
+}
+
+TEST(DicomReader, DroppedOrFlippedBytesNeverCrash) {
+  // Damage anywhere in the header: each file either reads or gives an InputError (GDCM's
+  // assertions, such as FileMetaInformation::ReadCompat, fire in the child process).
+  const std::string ref = kPydicom + "MR_small.dcm";
+  REQUIRE_FILE(ref);
+  const Bytes good = readBytes(ref);
+  const std::string p = incise::volumes::testing::tmpPath("damaged.dcm");
+  ReadOptions options;
+  options.decoderTimeoutSeconds = 5;
+  int errors = 0, reads = 0;
+  for (std::size_t at = 128; at < 1200 && at < good.size(); at += 23) {
+    for (int mode = 0; mode < 2; ++mode) {
+      Bytes b = good;
+      if (mode == 0) b.erase(b.begin() + std::ptrdiff_t(at));
+      else b[at] ^= 0x5a;
+      incise::volumes::testing::writeFile(p, b);
+      const auto t0 = std::chrono::steady_clock::now();
+      try {
+        readVolume(p, options);
+        ++reads;
+      } catch (const incise::InputError& e) {
+        ++errors;
+        EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
+      }
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      EXPECT_LT(s, 1.0) << "byte " << at << (mode == 0 ? " dropped" : " flipped");
+    }
+  }
+  EXPECT_GT(errors, 0);
+  EXPECT_GT(reads + errors, 40);
+}
+
+TEST(DicomReader, InProcessDecodeGivesTheSameVolume) {
+  const std::string ref = kPydicom + "CT_small.dcm";
+  REQUIRE_FILE(ref);
+  ReadOptions direct;
+  direct.isolateDecoders = false;
+  Volume a = readVolume(ref), b = readVolume(ref, direct);
+  EXPECT_EQ(a.info.dims, b.info.dims);
+  EXPECT_EQ(a.info.indexToWorld, b.info.indexToWorld);
+  EXPECT_EQ(a.info.warnings, b.info.warnings);
+  EXPECT_EQ(gridOf(a)->activeVoxelCount(), gridOf(b)->activeVoxelCount());
+  auto accB = gridOf(b)->getConstAccessor();
+  for (auto it = gridOf(a)->cbeginValueOn(); it; ++it) ASSERT_EQ(accB.getValue(it.getCoord()), *it);
 }

@@ -1,4 +1,8 @@
 // OpenVDB write and read: the round trip restores the voxels and every VolumeInfo field.
+#include <chrono>
+#include <fstream>
+#include <iterator>
+
 #include <gtest/gtest.h>
 
 #include "incise/base/error.h"
@@ -60,4 +64,80 @@ TEST(VdbIo, CorruptFileIsAnInputError) {
   const std::string p = incise::volumes::testing::tmpPath("corrupt.vdb");
   incise::volumes::testing::writeFile(p, incise::volumes::testing::Bytes(100, 1));
   EXPECT_THROW(readVolume(p), incise::InputError);
+}
+
+TEST(VdbIo, CorruptInfoMetadataIsAnInputError) {
+  const std::string p = incise::volumes::testing::tmpPath("bad_meta.vdb");
+  Volume a = makePhantom("phantom:sphere?radius=5&spacing=1");
+  Volume bad = a;
+  bad.info.dims = {-5, 19, 19};
+  writeVdb(bad, p);
+  std::string m = incise::volumes::testing::inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("axis 0"), std::string::npos) << m;
+  bad = a;
+  bad.info.indexToWorld[0] = bad.info.indexToWorld[4] = bad.info.indexToWorld[8] = 0;
+  writeVdb(bad, p);
+  m = incise::volumes::testing::inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("spacing"), std::string::npos) << m;
+  bad = a;
+  bad.info.dims = {2, 2, 2}; // the sphere's active voxels reach further
+  writeVdb(bad, p);
+  m = incise::volumes::testing::inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("outside the dims"), std::string::npos) << m;
+}
+
+TEST(VdbIo, GeometryIsRederivedFromTheMatrixNotTrusted) {
+  const std::string p = incise::volumes::testing::tmpPath("stale_spacing.vdb");
+  Volume a = makePhantom("phantom:sphere?radius=5&spacing=1");
+  Volume bad = a;
+  bad.info.spacing = {0, 0, 0};
+  bad.info.leftHanded = true;
+  writeVdb(bad, p);
+  Volume b = readVolume(p);
+  EXPECT_EQ(b.info.spacing, a.info.spacing);
+  EXPECT_FALSE(b.info.leftHanded);
+}
+
+TEST(VdbIo, DamagedFilesNeverCrash) {
+  // Duplicated or flipped bytes inside the tree (OpenVDB trusts its buffer sizes and can
+  // double free, or loop): each damaged file either reads or gives an InputError, within the
+  // decoder timeout.
+  Volume a = makePhantom("phantom:sphere?radius=5&spacing=1");
+  const std::string good = incise::volumes::testing::tmpPath("good.vdb");
+  writeVdb(a, good);
+  std::ifstream in(good, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  const std::string p = incise::volumes::testing::tmpPath("damaged.vdb");
+  int outcomes = 0;
+  for (std::size_t at = 64; at + 8 < bytes.size(); at += bytes.size() / 40) {
+    for (int mode = 0; mode < 2; ++mode) {
+      std::string b = bytes;
+      if (mode == 0) b.insert(at, b.substr(at, 4)); // four duplicated bytes
+      else b[at] = char(b[at] ^ 0x77);
+      std::ofstream(p, std::ios::binary | std::ios::trunc) << b;
+      ReadOptions options;
+      options.decoderTimeoutSeconds = 2;
+      const auto t0 = std::chrono::steady_clock::now();
+      try {
+        readVolume(p, options);
+      } catch (const incise::InputError& e) {
+        EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
+      }
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      EXPECT_LT(s, 3.0) << "byte " << at << (mode == 0 ? " duplicated" : " flipped");
+      ++outcomes;
+    }
+  }
+  EXPECT_GT(outcomes, 40);
+}
+
+TEST(VdbIo, InProcessReadGivesTheSameVolume) {
+  Volume a = makePhantom("phantom:sphere?radius=5&spacing=1");
+  const std::string p = incise::volumes::testing::tmpPath("direct.vdb");
+  writeVdb(a, p);
+  ReadOptions direct;
+  direct.isolateDecoders = false;
+  Volume b = readVolume(p, direct), c = readVolume(p);
+  EXPECT_EQ(b.info.indexToWorld, c.info.indexToWorld);
+  EXPECT_EQ(gridOf(b)->activeVoxelCount(), gridOf(c)->activeVoxelCount());
 }

@@ -1,11 +1,14 @@
 // OpenVDB files: writeVdb stores VolumeInfo as JSON grid metadata so readVolume restores it.
 #include <cstdio>
 #include <filesystem>
+#include <sstream>
 #include <unistd.h>
 
 #include <nlohmann/json.hpp>
+#include <openvdb/io/Stream.h>
 
 #include "incise/base/error.h"
+#include "isolate.h"
 #include "raw_volume.h"
 
 namespace incise::volumes {
@@ -17,7 +20,8 @@ nlohmann::json infoToJson(const VolumeInfo& i) {
   return {{"source", i.source},         {"format", i.format},
           {"dims", i.dims},             {"spacing", i.spacing},
           {"direction", i.direction},   {"origin", i.origin},
-          {"indexToWorld", i.indexToWorld}, {"dataType", i.dataType},
+          {"indexToWorld", i.indexToWorld}, {"leftHanded", i.leftHanded},
+          {"dataType", i.dataType},
           {"units", i.units},           {"modality", i.modality},
           {"background", i.background}, {"nonFiniteVoxels", i.nonFiniteVoxels},
           {"warnings", i.warnings}};
@@ -32,6 +36,7 @@ VolumeInfo infoFromJson(const nlohmann::json& j) {
   i.direction = j.at("direction").get<std::array<double, 9>>();
   i.origin = j.at("origin").get<std::array<double, 3>>();
   i.indexToWorld = j.at("indexToWorld").get<std::array<double, 16>>();
+  i.leftHanded = j.value("leftHanded", false);
   i.dataType = j.at("dataType").get<std::string>();
   i.units = j.at("units").get<std::string>();
   i.modality = j.at("modality").get<std::string>();
@@ -47,7 +52,8 @@ void writeVdb(const Volume& volume, const std::string& path) {
   if (!gridOf(volume)) throw InputError(path + ": cannot write an empty volume");
   // A shallow copy shares the tree; only the metadata differs.
   openvdb::GridBase::Ptr grid = gridOf(volume)->copyGrid();
-  grid->insertMeta(kInfoKey, openvdb::StringMetadata(infoToJson(volume.info).dump()));
+  grid->insertMeta(kInfoKey, openvdb::StringMetadata(infoToJson(volume.info).dump(
+                                 -1, ' ', false, nlohmann::json::error_handler_t::replace)));
   std::string tmp = path + ".tmp-" + std::to_string(::getpid());
   try {
     openvdb::io::File file(tmp);
@@ -69,17 +75,38 @@ void writeVdb(const Volume& volume, const std::string& path) {
 
 namespace detail {
 
-Volume readVdb(const std::string& path, const ReadOptions& options) {
-  openvdb::initialize();
-  openvdb::GridPtrVecPtr grids;
+namespace {
+openvdb::GridPtrVecPtr readGrids(const std::string& path) {
   try {
     openvdb::io::File file(path);
     file.open(false); // no delayed loading: the file may change after we return
-    grids = file.getGrids();
+    openvdb::GridPtrVecPtr grids = file.getGrids();
     file.close();
-  } catch (const openvdb::Exception& e) {
+    return grids;
+  } catch (const std::exception& e) {
     throw InputError(path + ": cannot read the VDB file (" + std::string(e.what()) +
                      "); it is truncated or not an OpenVDB file");
+  }
+}
+} // namespace
+
+Volume readVdb(const std::string& path, const ReadOptions& options) {
+  openvdb::initialize();
+  openvdb::GridPtrVecPtr grids;
+  if (options.isolateDecoders) {
+    // OpenVDB trusts the buffer sizes in the file (a few duplicated bytes give a double free
+    // in LeafNode::readBuffers), so the file is read in a child process, which sends the
+    // grids back as an OpenVDB stream that it wrote itself.
+    const std::string stream = runIsolated(path, "OpenVDB", [&] {
+      openvdb::GridPtrVecPtr g = readGrids(path);
+      std::ostringstream out(std::ios::binary);
+      openvdb::io::Stream(out).write(*g);
+      return out.str();
+    }, options.decoderTimeoutSeconds);
+    std::istringstream in(stream, std::ios::binary);
+    grids = openvdb::io::Stream(in).getGrids();
+  } else {
+    grids = readGrids(path);
   }
   openvdb::FloatGrid::Ptr grid;
   for (auto& g : *grids)
@@ -97,6 +124,18 @@ Volume readVdb(const std::string& path, const ReadOptions& options) {
                        "' metadata is corrupt (" + e.what() + ")");
     }
     grid->removeMeta(kInfoKey);
+    // The metadata is input like any header: dims within the limit, and the geometry is
+    // re-derived from the validated matrix (spacing, direction, origin, handedness), which
+    // also becomes the grid's transform so the two cannot disagree.
+    checkDims(path, {out.info.dims[0], out.info.dims[1], out.info.dims[2]}, options);
+    grid->setTransform(makeTransform(path, out.info.indexToWorld, out.info));
+    const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
+    if (!box.empty() &&
+        (box.min().x() < 0 || box.min().y() < 0 || box.min().z() < 0 ||
+         box.max().x() >= out.info.dims[0] || box.max().y() >= out.info.dims[1] ||
+         box.max().z() >= out.info.dims[2]))
+      throw InputError(path + ": the grid's active voxels reach outside the dims the '" +
+                       std::string(kInfoKey) + "' metadata gives; the metadata is corrupt");
     setGrid(out, grid);
     return out;
   }

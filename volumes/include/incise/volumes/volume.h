@@ -68,6 +68,13 @@ private:
 /// Limits a reader checks before it allocates.
 struct ReadOptions {
   std::int64_t maxVoxels = 1'000'000'000; ///< refuse larger volumes (raise with --max-voxels)
+  /// Decode DICOM (GDCM) and .vdb (OpenVDB) files in a child process, so that a decoder
+  /// that aborts or corrupts memory on a damaged file gives an InputError instead of a crash.
+  /// Costs one fork per read (a few ms); turn off only for trusted files.
+  bool isolateDecoders = true;
+  /// With isolateDecoders, a decode still running after this many seconds is stopped and
+  /// the read fails with an InputError (a damaged file can make a decoder loop); 0: no limit.
+  int decoderTimeoutSeconds = 300;
 };
 
 /// Reads a volume from a file, a DICOM directory or a built-in phantom spec ("phantom:...").
