@@ -71,6 +71,20 @@ TEST(RealData, NrrdHeaderOverSliceFiles) {
   EXPECT_FALSE(s.looksLikeHU);
 }
 
+TEST(RealData, MirroredVolumesAreLeftHanded) {
+  // quarter.nhdr's 3D-left-handed space and anatomical.nii's qfac -1 both mirror; the
+  // MetaImage and the MNI-space NIfTI do not.
+  for (const auto& [rel, mirrored] :
+       {std::pair<const char*, bool>{"ct-head-vtk-headsq/quarter.nhdr", true},
+        {"mri-tiny-nibabel/anatomical.nii", true},
+        {"mri-head-vtk-headmr/HeadMRVolume.mhd", false},
+        {"ct-abdomen-totalsegmentator/example_ct_sm.nii.gz", false}}) {
+    const std::string p = data(rel);
+    if (!fs::exists(p)) continue;
+    EXPECT_EQ(readVolume(p).info.leftHanded, mirrored) << rel;
+  }
+}
+
 TEST(RealData, NrrdGzipLps) {
   const std::string p = data("mri-brain-pyradiomics/brain1_image.nrrd");
   REQUIRE_FILE(p);
