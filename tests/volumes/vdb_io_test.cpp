@@ -141,3 +141,20 @@ TEST(VdbIo, InProcessReadGivesTheSameVolume) {
   EXPECT_EQ(b.info.indexToWorld, c.info.indexToWorld);
   EXPECT_EQ(gridOf(b)->activeVoxelCount(), gridOf(c)->activeVoxelCount());
 }
+
+TEST(VdbIo, DamagedHeaderLengthIsRefusedBeforeOpenVdbReadsIt) {
+  // Four bytes duplicated in the header shift a string length; OpenVDB read for about a
+  // minute before failing on such a file.
+  Volume a = makePhantom("phantom:sphere?radius=5&spacing=1");
+  const std::string good = incise::volumes::testing::tmpPath("header_good.vdb");
+  writeVdb(a, good);
+  std::ifstream in(good, std::ios::binary);
+  std::string b((std::istreambuf_iterator<char>(in)), {});
+  b.insert(64, b.substr(64, 4));
+  const std::string p = incise::volumes::testing::tmpPath("header_damaged.vdb");
+  std::ofstream(p, std::ios::binary | std::ios::trunc) << b;
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string m = incise::volumes::testing::inputErrorOf([&] { readVolume(p); });
+  EXPECT_NE(m.find("damaged at byte"), std::string::npos) << m;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+}

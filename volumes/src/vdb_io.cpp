@@ -1,5 +1,6 @@
 // OpenVDB files: writeVdb stores VolumeInfo as JSON grid metadata so readVolume restores it.
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <sstream>
 #include <unistd.h>
@@ -76,7 +77,71 @@ void writeVdb(const Volume& volume, const std::string& path) {
 namespace detail {
 
 namespace {
+/// Walks a .vdb file's header, file metadata and grid descriptors (the layout of OpenVDB's
+/// Archive::readHeader, MetaMap::readMeta and GridDescriptor::read for file versions 220 and
+/// later), refusing a string, count or offset that reaches past the end of the file.
+/// OpenVDB trusts them: one damaged length made it read for a minute before failing.
+void checkVdbLayout(const std::string& path) {
+  const std::vector<unsigned char> b = readFileBytes(path);
+  const std::size_t n = b.size();
+  std::size_t at = 0;
+  auto fail = [&](const std::string& why) {
+    throw InputError(path + ": the VDB file is damaged at byte " + std::to_string(at) + " (" +
+                     why + "); it is truncated or corrupt: write it again");
+  };
+  auto u32 = [&]() {
+    if (n - at < 4) fail("the file ends inside the header");
+    std::uint32_t v;
+    std::memcpy(&v, b.data() + at, 4);
+    at += 4;
+    return v;
+  };
+  auto skip = [&](std::uint64_t k, const char* what) {
+    if (k > n - at)
+      fail(std::string(what) + " of " + std::to_string(k) + " bytes, but " +
+           std::to_string(n - at) + " remain");
+    at += std::size_t(k);
+  };
+  auto string = [&](const char* what) { skip(u32(), what); };
+  if (n < 8) fail("too short for an OpenVDB file");
+  std::int64_t magic;
+  std::memcpy(&magic, b.data(), 8);
+  if (magic != 0x56444220) fail("no OpenVDB magic number");
+  at = 8;
+  const std::uint32_t version = u32();
+  if (version < 220 || version > 300) return; // another layout: left to OpenVDB
+  u32();                                      // library major
+  u32();                                      // library minor
+  skip(1, "grid offsets flag");
+  skip(36, "UUID");
+  const std::uint32_t metaCount = u32();
+  if (metaCount > (n - at) / 12) fail(std::to_string(metaCount) + " file metadata entries");
+  for (std::uint32_t i = 0; i < metaCount; ++i) {
+    string("metadata name");
+    string("metadata type name");
+    string("metadata value");
+  }
+  const std::uint32_t gridCount = u32();
+  if (gridCount > (n - at) / 36) fail(std::to_string(gridCount) + " grids");
+  for (std::uint32_t i = 0; i < gridCount; ++i) {
+    string("grid name");
+    string("grid type name");
+    string("instance parent name");
+    std::int64_t offsets[3]; // grid, blocks, end: the next descriptor starts at the end
+    for (std::int64_t& offset : offsets) {
+      if (n - at < 8) fail("the file ends inside a grid descriptor");
+      std::memcpy(&offset, b.data() + at, 8);
+      if (offset < 0 || std::uint64_t(offset) > n)
+        fail("grid offset " + std::to_string(offset) + " beyond the file");
+      at += 8;
+    }
+    if (std::uint64_t(offsets[2]) < at) fail("a grid ends before its descriptor");
+    at = std::size_t(offsets[2]);
+  }
+}
+
 openvdb::GridPtrVecPtr readGrids(const std::string& path) {
+  checkVdbLayout(path);
   try {
     openvdb::io::File file(path);
     file.open(false); // no delayed loading: the file may change after we return
