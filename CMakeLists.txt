@@ -16,6 +16,7 @@ option(INCISE_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(INCISE_BUILD_BENCH "Build the Google Benchmark suites" ON)
 option(INCISE_WERROR "Treat warnings as errors" OFF)
 option(INCISE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(INCISE_BUILD_FUZZ "Build the libFuzzer targets in tests/fuzz (clang; adds ASan and UBSan)" OFF)
 
 # CGAL's own debug checks are 5-250x slower; keep them out of every target unless asked.
 add_compile_definitions($<$<NOT:$<CONFIG:Debug>>:CGAL_NDEBUG>)
@@ -24,8 +25,25 @@ set(INCISE_WARNINGS -Wall -Wextra -Wno-unused-parameter)
 if(INCISE_WERROR)
   list(APPEND INCISE_WARNINGS -Werror)
 endif()
+# Third-party code the sanitizers skip, with the reason for each entry (clang only).
+set(INCISE_SANITIZER_IGNORELIST ${PROJECT_SOURCE_DIR}/tests/sanitizer_ignorelist.txt)
 if(INCISE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    add_compile_options(-fsanitize-ignorelist=${INCISE_SANITIZER_IGNORELIST})
+  endif()
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(INCISE_BUILD_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "INCISE_BUILD_FUZZ needs clang (libFuzzer): configure with "
+                        "-DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Every module gets coverage instrumentation and the sanitizers, so that libFuzzer sees
+  # the readers' branches and a bad read is reported where it happens; only the fuzz
+  # targets themselves link libFuzzer's main (tests/fuzz).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer -fsanitize-ignorelist=${INCISE_SANITIZER_IGNORELIST})
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -65,4 +83,7 @@ add_subdirectory(app)
 if(INCISE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(INCISE_BUILD_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

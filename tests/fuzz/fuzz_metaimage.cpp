@@ -1,0 +1,8 @@
+// libFuzzer target: the metaimage reader on one file (extension .mha) through readVolume.
+#include "fuzz_input.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  const std::string path = incise::fuzz::writeInput(data, size, ".mha");
+  return incise::fuzz::expectOnlyInputError(
+      [&] { incise::volumes::readVolume(path, incise::fuzz::fuzzReadOptions()); });
+}
