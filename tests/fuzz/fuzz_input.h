@@ -10,6 +10,9 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <typeinfo>
+
+#include <cxxabi.h>
 
 #include <unistd.h>
 
@@ -63,7 +66,11 @@ template <class Body> int expectOnlyInputError(Body&& body) {
     body();
   } catch (const InputError&) {
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "finding: exception other than InputError escaped: %s\n", e.what());
+    int status = 0;
+    char* type = abi::__cxa_demangle(typeid(e).name(), nullptr, nullptr, &status);
+    std::fprintf(stderr, "finding: exception other than InputError escaped: %s: %s\n",
+                 status == 0 ? type : typeid(e).name(), e.what());
+    std::free(type);
     std::abort();
   } catch (...) {
     std::fprintf(stderr, "finding: non-standard exception escaped\n");
