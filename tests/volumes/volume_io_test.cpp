@@ -32,3 +32,23 @@ TEST(ReadVolume, NonPositiveVoxelLimitIsAnInputError) {
   o.maxVoxels = 0;
   EXPECT_THROW(readVolume("/nonexistent.nii", o), incise::InputError);
 }
+
+TEST(ReadVolume, VoxelsTooSmallForTheGridTransformAreAnInputError) {
+  using namespace incise::volumes::testing;
+  NiftiHeader h;
+  h.dim = {3, 2, 2, 2, 1, 1, 1, 1};
+  h.sformCode = 1;
+  // 1e-6 mm axes: orthogonal, so the singularity test (relative to the axis lengths) passes,
+  // but the voxel volume is below the absolute limit of OpenVDB's affine map.
+  h.srow = {1e-6f, 0, 0, 0, 0, 1e-6f, 0, 0, 0, 0, 1e-6f, 0};
+  Bytes b = niftiHeaderBytes(h);
+  b.resize(b.size() + 8 * sizeof(std::int16_t), 0);
+  const std::string p = tmpPath("tiny_voxels.nii");
+  writeFile(p, b);
+  try {
+    readVolume(p);
+    FAIL();
+  } catch (const incise::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("too small"), std::string::npos) << e.what();
+  }
+}

@@ -99,7 +99,18 @@ openvdb::math::Transform::Ptr makeTransform(const std::string& path,
   openvdb::math::Mat4d vm = openvdb::math::Mat4d::identity();
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 4; ++c) vm(c, r) = m[r * 4 + c];
-  openvdb::math::MapBase::Ptr map(new openvdb::math::AffineMap(vm));
+  // OpenVDB refuses a matrix whose determinant is below an absolute 3e-15 (mm^3 here), which
+  // the relative test above lets through for voxels a few femtometres wide.
+  openvdb::math::MapBase::Ptr map;
+  try {
+    map.reset(new openvdb::math::AffineMap(vm));
+  } catch (const openvdb::ArithmeticError&) {
+    std::ostringstream msg;
+    msg << path << ": voxels of " << s[0] << " x " << s[1] << " x " << s[2]
+        << " mm are too small to place in world space (voxel volume " << std::fabs(det)
+        << " mm^3); fix the spacing and orientation fields of the header";
+    throw InputError(msg.str());
+  }
   return openvdb::math::Transform::Ptr(new openvdb::math::Transform(map));
 }
 
