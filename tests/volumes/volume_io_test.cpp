@@ -49,6 +49,9 @@ TEST(ReadVolume, VoxelsTooSmallForTheGridTransformAreAnInputError) {
     readVolume(p);
     FAIL();
   } catch (const incise::InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("too small"), std::string::npos) << e.what();
+    // Refused by the spacing range check, or (for spacings inside it) by the transform's.
+    const std::string what = e.what();
+    EXPECT_NE(what.find("tiny_voxels.nii"), std::string::npos) << what;
+    EXPECT_TRUE(what.find("too small") != std::string::npos || what.find("sane range") != std::string::npos) << what;
   }
 }
