@@ -58,6 +58,13 @@ void patchCsr(std::size_t rowCount, const std::vector<std::uint32_t>& replacedRo
   ioData.swap(data);
 }
 
+/// Gives the array in use the same room as its spare: the two are swapped by every patch, so
+/// without it the second cut step would reallocate (and fault in) a whole array.
+template <class T>
+void reserveRoom(std::vector<T>& v) {
+  v.reserve(v.size() + v.size() / 4 + 64);
+}
+
 /// Gives @p v room for @p n elements and touches its pages now (construction time), so the
 /// first cut step does not pay their faults.
 template <class T>

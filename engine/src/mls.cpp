@@ -93,6 +93,9 @@ MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) : options_(op
   detail::prewarm(rowScratch_, np + slack);
   detail::prewarm(spareNeighbours_, neighbours_.size() + neighbours_.size() / 4);
   detail::prewarm(spareU_, weightedU_.size() + weightedU_.size() / 4);
+  detail::reserveRoom(offsets_);
+  detail::reserveRoom(neighbours_);
+  detail::reserveRoom(weightedU_);
 }
 
 void MlsModel::update(const BodyDef& body, const std::vector<std::uint32_t>& particles) {

@@ -163,6 +163,14 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   detail::prewarm(spareLocal_, nm);
   detail::prewarm(spareQ_, nm);
   detail::prewarm(spareWeight_, nm);
+  for (auto* v : {&memOffsets_, &memCluster_, &memLocal_})
+    detail::reserveRoom(*v);
+  detail::reserveRoom(memQ_);
+  detail::reserveRoom(memWeight_);
+  detail::reserveRoom(graph_.offsets);
+  detail::reserveRoom(graph_.neighbours);
+  detail::reserveRoom(particleCells_.offsets);
+  detail::reserveRoom(particleCells_.cells);
 }
 
 void Solver::computeDerived() {
