@@ -70,6 +70,11 @@ void reserveRoom(std::vector<T>& v) {
 template <class T>
 void prewarm(std::vector<T>& v, std::size_t n) {
   v.resize(n);
+  // resize() leaves Eigen vectors uninitialised, so it would not touch their pages: write one
+  // byte a page.
+  char* bytes = reinterpret_cast<char*>(v.data());
+  for (std::size_t b = 0; b < n * sizeof(T); b += 4096)
+    static_cast<volatile char*>(bytes)[b] = 0;
   v.clear();
 }
 
