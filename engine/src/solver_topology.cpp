@@ -325,6 +325,22 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
   energy0_ += kineticEnergy() + potentialEnergy() - energyBefore;
 }
 
+void Solver::resizeSpareMemberships(std::size_t entries) {
+  spareCluster_.resize(entries);
+  spareLocal_.resize(entries);
+  spareQ_.resize(entries);
+  spareWeight_.resize(entries);
+}
+
+void Solver::swapSpareMemberships(std::vector<std::uint32_t>& ioOffsets) {
+  // The previous arrays become the next patch's buffers: no fresh pages on the hot path.
+  memOffsets_.swap(ioOffsets);
+  memCluster_.swap(spareCluster_);
+  memLocal_.swap(spareLocal_);
+  memQ_.swap(spareQ_);
+  memWeight_.swap(spareWeight_);
+}
+
 void Solver::patchMembershipsAfterTopology(const std::vector<std::uint32_t>& finalOfOld,
                                            const std::vector<std::uint8_t>& dirty,
                                            std::vector<std::uint32_t> redoRows) {
@@ -367,14 +383,11 @@ void Solver::patchMembershipsAfterTopology(const std::vector<std::uint32_t>& fin
                                          : memOffsets_[p + 1] - memOffsets_[p];
   });
   for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
+  resizeSpareMemberships(offsets.back());
   std::vector<std::uint32_t>& cl = spareCluster_;
   std::vector<std::uint32_t>& loc = spareLocal_;
   std::vector<Eigen::Vector3d>& q = spareQ_;
   std::vector<double>& w = spareWeight_;
-  cl.resize(offsets.back());
-  loc.resize(offsets.back());
-  q.resize(offsets.back());
-  w.resize(offsets.back());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
       std::uint32_t o = offsets[p];
@@ -396,11 +409,7 @@ void Solver::patchMembershipsAfterTopology(const std::vector<std::uint32_t>& fin
       }
     }
   });
-  memOffsets_.swap(offsets);
-  memCluster_.swap(cl);
-  memLocal_.swap(loc);
-  memQ_.swap(q);
-  memWeight_.swap(w);
+  swapSpareMemberships(offsets);
   renormaliseWeights(redoRows);
 }
 
@@ -460,15 +469,11 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
     }
   });
   for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
-  // The previous arrays become the next patch's buffers: no fresh pages on the hot path.
+  resizeSpareMemberships(offsets.back());
   std::vector<std::uint32_t>& cl = spareCluster_;
   std::vector<std::uint32_t>& loc = spareLocal_;
   std::vector<Eigen::Vector3d>& q = spareQ_;
   std::vector<double>& w = spareWeight_;
-  cl.resize(offsets.back());
-  loc.resize(offsets.back());
-  q.resize(offsets.back());
-  w.resize(offsets.back());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
       std::uint32_t o = offsets[p];
@@ -489,11 +494,7 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
       }
     }
   });
-  memOffsets_.swap(offsets);
-  memCluster_.swap(cl);
-  memLocal_.swap(loc);
-  memQ_.swap(q);
-  memWeight_.swap(w);
+  swapSpareMemberships(offsets);
   renormaliseWeights(renormalise);
 }
 

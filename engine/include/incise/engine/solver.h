@@ -243,6 +243,10 @@ private:
                                     std::vector<std::uint8_t>* outRefinished = nullptr,
                                     std::vector<std::uint8_t>* outRemoved = nullptr);
   void rebuildMemberships();
+  /// Sizes the spare membership arrays that a patch fills (entries in all).
+  void resizeSpareMemberships(std::size_t entries);
+  /// Swaps the filled spares (and @p ioOffsets) in as the memberships.
+  void swapSpareMemberships(std::vector<std::uint32_t>& ioOffsets);
   void patchMemberships(std::int64_t removed, bool appended,
                         const std::vector<std::uint32_t>& renormalise);
   void normaliseParticle(std::size_t p);
