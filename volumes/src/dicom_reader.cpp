@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "incise/base/error.h"
@@ -215,6 +216,26 @@ bool readHeader(const std::string& path, SliceHeader& h) {
   return true;
 }
 
+/// Where the PixelData element's value starts and how long the file says it is
+/// (0xffffffff: encapsulated, of undefined length). Searched from the end of the file.
+struct PixelDataElement {
+  std::size_t valueAt = 0;
+  std::uint32_t length = 0;
+};
+std::optional<PixelDataElement> findPixelData(const std::vector<unsigned char>& b) {
+  for (std::size_t i = b.size() >= 12 ? b.size() - 12 : 0; i-- > 132;) {
+    const bool le = b[i] == 0xe0 && b[i + 1] == 0x7f && b[i + 2] == 0x10 && b[i + 3] == 0x00;
+    const bool be = b[i] == 0x7f && b[i + 1] == 0xe0 && b[i + 2] == 0x00 && b[i + 3] == 0x10;
+    if (!le && !be) continue;
+    const bool explicitVr = std::isupper(b[i + 4]) && std::isupper(b[i + 5]);
+    const std::size_t lenAt = explicitVr ? i + 8 : i + 4;
+    std::uint32_t len = 0;
+    for (int k = 0; k < 4; ++k) len |= std::uint32_t(b[lenAt + (le ? k : 3 - k)]) << (8 * k);
+    return PixelDataElement{lenAt + 4, len};
+  }
+  return std::nullopt;
+}
+
 /// True if the file ends before its (uncompressed) PixelData element does. GDCM pads a short
 /// element silently, so the declared length is compared with the file size here.
 bool pixelDataCutShort(const std::string& path) {
@@ -224,35 +245,16 @@ bool pixelDataCutShort(const std::string& path) {
   } catch (const InputError&) {
     return false;
   }
-  for (std::size_t i = b.size() >= 12 ? b.size() - 12 : 0; i-- > 132;) {
-    const bool le = b[i] == 0xe0 && b[i + 1] == 0x7f && b[i + 2] == 0x10 && b[i + 3] == 0x00;
-    const bool be = b[i] == 0x7f && b[i + 1] == 0xe0 && b[i + 2] == 0x00 && b[i + 3] == 0x10;
-    if (!le && !be) continue;
-    const bool explicitVr = std::isupper(b[i + 4]) && std::isupper(b[i + 5]);
-    const std::size_t lenAt = explicitVr ? i + 8 : i + 4;
-    std::uint32_t len = 0;
-    for (int k = 0; k < 4; ++k)
-      len |= std::uint32_t(b[lenAt + (le ? k : 3 - k)]) << (8 * k);
-    if (len == 0xffffffffu) return false; // encapsulated: the codec reports damage
-    return lenAt + 4 + std::size_t(len) > b.size();
-  }
-  return false;
+  const std::optional<PixelDataElement> e = findPixelData(b);
+  if (!e || e->length == 0xffffffffu) return false; // encapsulated: the codec reports damage
+  return e->valueAt + std::size_t(e->length) > b.size();
 }
 
 /// Length of the PixelData element as the file declares it, or -1 when it cannot be found
 /// (0xffffffff: encapsulated, of undefined length).
 std::int64_t pixelDataLength(const std::vector<unsigned char>& b) {
-  for (std::size_t i = b.size() >= 12 ? b.size() - 12 : 0; i-- > 132;) {
-    const bool le = b[i] == 0xe0 && b[i + 1] == 0x7f && b[i + 2] == 0x10 && b[i + 3] == 0x00;
-    const bool be = b[i] == 0x7f && b[i + 1] == 0xe0 && b[i + 2] == 0x00 && b[i + 3] == 0x10;
-    if (!le && !be) continue;
-    const bool explicitVr = std::isupper(b[i + 4]) && std::isupper(b[i + 5]);
-    const std::size_t lenAt = explicitVr ? i + 8 : i + 4;
-    std::uint32_t len = 0;
-    for (int k = 0; k < 4; ++k) len |= std::uint32_t(b[lenAt + (le ? k : 3 - k)]) << (8 * k);
-    return len;
-  }
-  return -1;
+  const std::optional<PixelDataElement> e = findPixelData(b);
+  return e ? std::int64_t(e->length) : -1;
 }
 
 /// Checks the image pixel module against what this reader (and GDCM's decoders, which
