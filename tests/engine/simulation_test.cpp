@@ -4,24 +4,16 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "test_slab.h"
 #include <tbb/global_control.h>
 
 #include "incise/base/error.h"
 
 using namespace incise::engine;
+using incise::engine::testing::slab;
 
 namespace {
-
-/// An nx x ny x nz slab of unit cells, corner at the origin.
-TissueMap slab(int nx, int ny, int nz) {
-  std::vector<float> values;
-  const std::array<int, 3> dims{nx + 1, ny + 1, nz + 1};
-  values.assign(std::size_t(dims[0]) * dims[1] * dims[2], 1.0f);
-  LatticeFieldView v;
-  v.dims = dims;
-  v.values = values.data();
-  return TissueMap::fromLattice(v, MeshOptions{});
-}
 
 /// A vertical blade at x = x0 (heel at z0, tip at z1) moving along y from ya to yb.
 InstrumentMotion blade(double x0, double ya, double yb, double z0, double z1) {
