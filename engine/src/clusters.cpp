@@ -25,8 +25,7 @@ CellGraph buildCellGraph(const BodyDef& body) {
     for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
       pCells[fill[body.cellParticles[k]]++] = static_cast<std::uint32_t>(c);
   CellGraph g;
-  g.offsets.assign(1, 0);
-  std::vector<std::uint32_t> row;
+  std::vector<std::uint32_t> offsets(1, 0), row;
   for (std::size_t c = 0; c < nc; ++c) {
     row.clear();
     for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k) {
@@ -37,32 +36,31 @@ CellGraph buildCellGraph(const BodyDef& body) {
     std::sort(row.begin(), row.end());
     row.erase(std::unique(row.begin(), row.end()), row.end());
     g.neighbours.insert(g.neighbours.end(), row.begin(), row.end());
-    g.offsets.push_back(static_cast<std::uint32_t>(g.neighbours.size()));
+    offsets.push_back(static_cast<std::uint32_t>(g.neighbours.size()));
   }
+  g.rows.assignCompact(offsets);
   return g;
 }
 
 ParticleCells particleCellIncidence(const BodyDef& body) {
   const std::size_t nc = body.cellCount(), np = body.particleCount();
   ParticleCells pc;
-  pc.offsets.assign(np + 1, 0);
-  for (std::uint32_t p : body.cellParticles) ++pc.offsets[p + 1];
-  for (std::size_t p = 0; p < np; ++p) pc.offsets[p + 1] += pc.offsets[p];
-  pc.cells.resize(pc.offsets.back());
-  std::vector<std::uint32_t> fill(pc.offsets.begin(), pc.offsets.end() - 1);
+  std::vector<std::uint32_t> offsets(np + 1, 0);
+  for (std::uint32_t p : body.cellParticles) ++offsets[p + 1];
+  for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
+  pc.cells.resize(offsets.back());
+  std::vector<std::uint32_t> fill(offsets.begin(), offsets.end() - 1);
   for (std::size_t c = 0; c < nc; ++c)
     for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
       pc.cells[fill[body.cellParticles[k]]++] = static_cast<std::uint32_t>(c);
+  pc.rows.assignCompact(offsets);
   return pc;
 }
 
 std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyChange& change,
-                                           ParticleCells& ioIncidence, CellGraph& ioGraph,
-                                           CellGraphScratch* ioScratch) {
-  CellGraphScratch local;
-  CellGraphScratch& scratch = ioScratch ? *ioScratch : local;
+                                           ParticleCells& ioIncidence, CellGraph& ioGraph) {
   const std::size_t np = body.particleCount();
-  const std::size_t oldNp = ioIncidence.offsets.size() - 1;
+  const std::size_t oldNp = ioIncidence.rows.rows();
   // Cells whose particle list may differ: their incidence entries are re-derived.
   std::vector<std::uint32_t> edited = change.changedCells;
   edited.insert(edited.end(), change.removedCells.begin(), change.removedCells.end());
@@ -83,7 +81,7 @@ std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyCh
   for (std::size_t k = 0; k < touched.size(); ++k) {
     const std::uint32_t p = touched[k];
     if (p >= oldNp) continue;
-    for (std::uint32_t t = ioIncidence.offsets[p]; t < ioIncidence.offsets[p + 1]; ++t) {
+    for (std::uint32_t t = ioIncidence.rows.begin(p); t < ioIncidence.rows.end(p); ++t) {
       const std::uint32_t c = ioIncidence.cells[t];
       oldCellsOfTouched.push_back(c);
       if (!isEdited(c)) rows[k].push_back(c);
@@ -101,7 +99,7 @@ std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyCh
     std::sort(row.begin(), row.end());
     row.erase(std::unique(row.begin(), row.end()), row.end());
   }
-  detail::patchCsr(np, touched, rows, ioIncidence.offsets, ioIncidence.cells, scratch.offsets[0], scratch.data[0]);
+  detail::patchRows(np, touched, rows, ioIncidence.rows, ioIncidence.cells);
 
   // 2) Graph rows: a pair of cells gained or lost a shared particle only through a touched
   //    particle, so the rows to redo are the cells around touched particles, before and after.
@@ -116,14 +114,13 @@ std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyCh
     auto& row = graphRows[k];
     for (std::uint32_t t = body.cellOffsets[c]; t < body.cellOffsets[c + 1]; ++t) {
       const std::uint32_t p = body.cellParticles[t];
-      for (std::uint32_t u = ioIncidence.offsets[p]; u < ioIncidence.offsets[p + 1]; ++u)
+      for (std::uint32_t u = ioIncidence.rows.begin(p); u < ioIncidence.rows.end(p); ++u)
         if (ioIncidence.cells[u] != c) row.push_back(ioIncidence.cells[u]);
     }
     std::sort(row.begin(), row.end());
     row.erase(std::unique(row.begin(), row.end()), row.end());
   }
-  detail::patchCsr(body.cellCount(), redo, graphRows, ioGraph.offsets, ioGraph.neighbours, scratch.offsets[1],
-                   scratch.data[1]);
+  detail::patchRows(body.cellCount(), redo, graphRows, ioGraph.rows, ioGraph.neighbours);
   return redo;
 }
 
@@ -175,7 +172,7 @@ std::vector<std::uint32_t> growCluster(const BodyDef& body, const CellGraph& gra
   while (!queue.empty()) {
     const std::uint32_t c = queue.front();
     queue.pop_front();
-    for (std::uint32_t t = graph.offsets[c]; t < graph.offsets[c + 1]; ++t) {
+    for (std::uint32_t t = graph.rows.begin(c); t < graph.rows.end(c); ++t) {
       const std::uint32_t n = graph.neighbours[t];
       if (mark[n]) continue;
       mark[n] = 1;
@@ -258,50 +255,55 @@ ClusterLayout seedClusters(const BodyDef& body, const CellGraph& graph,
 
 std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::uint32_t>& cells,
                                                         const CellGraph& graph) {
-  // Position of each cell of the set, in a per-thread table over all cells that is set for
-  // this set's cells only and cleared again on the way out: O(set size + its graph edges),
-  // where a search in `cells` per neighbour costs a logarithm more (a cut rebuilds the
-  // clusters it touched, thousands of cells each).
-  constexpr std::uint32_t kOut = 0xffffffffu;
-  thread_local std::vector<std::uint32_t> position;
-  const std::size_t cellCount = graph.offsets.size() - 1;
-  if (position.size() < cellCount) position.resize(cellCount, kOut);
-  for (std::size_t i = 0; i < cells.size(); ++i) position[cells[i]] = static_cast<std::uint32_t>(i);
+  // The state of each cell in a per-thread byte table over all cells (0: not in the set, 1:
+  // in it, not reached yet, 2: reached), set for this set's cells only and cleared again on
+  // the way out: O(set size + its graph edges), one byte read per graph edge (a cut rebuilds
+  // the clusters it touched, thousands of cells each).
+  thread_local std::vector<std::uint8_t> state;
+  const std::size_t cellCount = graph.rows.rows();
+  if (state.size() < cellCount) state.resize(cellCount, 0);
+  for (std::uint32_t c : cells) state[c] = 1;
   std::vector<std::vector<std::uint32_t>> pieces;
-  std::vector<std::uint8_t> seen(cells.size(), 0);
   std::vector<std::uint32_t> queue;
-  for (std::size_t s = 0; s < cells.size(); ++s) {
-    if (seen[s]) continue;
-    std::vector<std::uint32_t> piece;
-    queue.assign(1, static_cast<std::uint32_t>(s));
-    seen[s] = 1;
+  for (std::uint32_t s : cells) {
+    if (state[s] != 1) continue;
+    queue.assign(1, s);
+    state[s] = 2;
     for (std::size_t head = 0; head < queue.size(); ++head) {
-      const std::uint32_t c = cells[queue[head]];
-      piece.push_back(c);
-      for (std::uint32_t t = graph.offsets[c]; t < graph.offsets[c + 1]; ++t) {
-        const std::uint32_t j = position[graph.neighbours[t]];
-        if (j != kOut && !seen[j]) {
-          seen[j] = 1;
-          queue.push_back(j);
+      const std::uint32_t c = queue[head];
+      for (std::uint32_t t = graph.rows.begin(c); t < graph.rows.end(c); ++t) {
+        const std::uint32_t n = graph.neighbours[t];
+        if (state[n] == 1) {
+          state[n] = 2;
+          queue.push_back(n);
         }
       }
     }
-    std::sort(piece.begin(), piece.end());
-    pieces.push_back(std::move(piece));
+    std::sort(queue.begin(), queue.end());
+    pieces.push_back(queue);
   }
-  for (std::uint32_t c : cells) position[c] = kOut;
-  // Pieces come out ordered by their smallest cell (each starts at its smallest unseen one).
+  for (std::uint32_t c : cells) state[c] = 0;
+  // Pieces come out ordered by their smallest cell (each starts at its smallest unreached one).
   return pieces;
 }
 
 std::vector<std::uint32_t> cellsParticles(const BodyDef& body,
                                           const std::vector<std::uint32_t>& cells) {
+  // A cell list names each particle about eight times: take each once, through a per-thread
+  // mark table over all particles (cleared again on the way out), and sort only those.
+  thread_local std::vector<std::uint8_t> seen;
+  if (seen.size() < body.particleCount()) seen.resize(body.particleCount(), 0);
   std::vector<std::uint32_t> out;
   for (std::uint32_t c : cells)
-    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
-      out.push_back(body.cellParticles[k]);
+    for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k) {
+      const std::uint32_t p = body.cellParticles[k];
+      if (!seen[p]) {
+        seen[p] = 1;
+        out.push_back(p);
+      }
+    }
+  for (std::uint32_t p : out) seen[p] = 0;
   std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
 }
 

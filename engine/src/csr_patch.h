@@ -1,5 +1,6 @@
 // Replacing some rows of a CSR array in one linear pass (untouched rows are copied as they
-// are), the only whole-array work an incremental topology update does.
+// are), for the body's cell lists; and room and first-touch helpers for the whole-body
+// buffers that topology changes write, so a cut step neither reallocates nor faults in pages.
 #pragma once
 
 #include <algorithm>

@@ -61,39 +61,36 @@ bool computeRow(const BodyDef& body, const MlsOptions& options, std::size_t i, s
 
 MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) : options_(options) {
   const std::size_t np = body.particleCount();
-  std::vector<std::uint32_t> count(np + 1, 0);
+  std::vector<std::uint32_t> offsets(np + 1, 0);
   for (const auto& e : body.edges) {
-    ++count[e[0] + 1];
-    ++count[e[1] + 1];
+    ++offsets[e[0] + 1];
+    ++offsets[e[1] + 1];
   }
-  offsets_.assign(np + 1, 0);
-  for (std::size_t p = 0; p < np; ++p) offsets_[p + 1] = offsets_[p] + count[p + 1];
-  neighbours_.assign(offsets_.back(), 0);
-  std::vector<std::uint32_t> fill(offsets_.begin(), offsets_.end() - 1);
+  for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
+  neighbours_.assign(offsets.back(), 0);
+  std::vector<std::uint32_t> fill(offsets.begin(), offsets.end() - 1);
   for (const auto& e : body.edges) {
     neighbours_[fill[e[0]]++] = e[1];
     neighbours_[fill[e[1]]++] = e[0];
   }
+  rows_.assignCompact(offsets);
   weightedU_.assign(neighbours_.size(), Eigen::Vector3d::Zero());
   // Room for the particles cuts will add (update() appends rows).
-  invMoment_.reserve(np + np / 4 + 64);
-  nullProjector_.reserve(np + np / 4 + 64);
+  const std::size_t room = np + np / 4 + 64;
+  invMoment_.reserve(room);
+  nullProjector_.reserve(room);
+  rows_.reserve(room);
   invMoment_.assign(np, Eigen::Matrix3d::Zero());
   nullProjector_.assign(np, Eigen::Matrix3d::Zero());
   clampedFlag_.assign(np, 0);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 512), [&](const auto& range) {
     for (std::size_t i = range.begin(); i != range.end(); ++i)
-      clampedFlag_[i] = computeRow(body, options_, i, neighbours_.data() + offsets_[i],
-                                   neighbours_.data() + offsets_[i + 1], weightedU_.data() + offsets_[i],
+      clampedFlag_[i] = computeRow(body, options_, i, neighbours_.data() + rows_.begin(i),
+                                   neighbours_.data() + rows_.end(i), weightedU_.data() + rows_.begin(i),
                                    invMoment_[i], nullProjector_[i]);
   });
   for (std::uint8_t f : clampedFlag_) clamped_ += f;
-  const std::size_t slack = np / 4 + 64;
-  for (auto& o : spareOffsets_) detail::prewarm(o, np + 1 + slack);
-  detail::prewarm(rowScratch_, np + slack);
-  detail::prewarm(spareNeighbours_, neighbours_.size() + neighbours_.size() / 4);
-  detail::prewarm(spareU_, weightedU_.size() + weightedU_.size() / 4);
-  detail::reserveRoom(offsets_);
+  detail::prewarm(rowScratch_, room);
   detail::reserveRoom(neighbours_);
   detail::reserveRoom(weightedU_);
 }
@@ -102,29 +99,41 @@ void MlsModel::update(const BodyDef& body, const std::vector<std::uint32_t>& par
   const std::size_t np = body.particleCount();
   // The touched rows' neighbours, from one scan of the edge list (edge order, as the full
   // build; each row is sorted afterwards anyway).
+  constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
   std::vector<std::uint32_t>& rowOf = rowScratch_;
-  rowOf.assign(np, std::numeric_limits<std::uint32_t>::max());
+  rowOf.assign(np, kNone);
   for (std::size_t k = 0; k < particles.size(); ++k) rowOf[particles[k]] = static_cast<std::uint32_t>(k);
   std::vector<std::vector<std::uint32_t>> rows(particles.size());
   for (const auto& e : body.edges) {
-    if (rowOf[e[0]] != std::numeric_limits<std::uint32_t>::max()) rows[rowOf[e[0]]].push_back(e[1]);
-    if (rowOf[e[1]] != std::numeric_limits<std::uint32_t>::max()) rows[rowOf[e[1]]].push_back(e[0]);
+    if (rowOf[e[0]] != kNone) rows[rowOf[e[0]]].push_back(e[1]);
+    if (rowOf[e[1]] != kNone) rows[rowOf[e[1]]].push_back(e[0]);
   }
   invMoment_.resize(np, Eigen::Matrix3d::Zero());
   nullProjector_.resize(np, Eigen::Matrix3d::Zero());
   clampedFlag_.resize(np, 0);
-  std::vector<std::vector<Eigen::Vector3d>> rowU(particles.size());
+  rows_.growRows(np);
+  for (std::size_t k = 0; k < particles.size(); ++k)
+    rows_.place(particles[k], static_cast<std::uint32_t>(rows[k].size()));
+  neighbours_.resize(rows_.extent(), 0);
+  weightedU_.resize(rows_.extent(), Eigen::Vector3d::Zero());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, particles.size(), 64), [&](const auto& range) {
     for (std::size_t k = range.begin(); k != range.end(); ++k) {
       const std::uint32_t i = particles[k];
-      rowU[k].assign(rows[k].size(), Eigen::Vector3d::Zero());
-      clampedFlag_[i] = computeRow(body, options_, i, rows[k].data(), rows[k].data() + rows[k].size(),
-                                   rowU[k].data(), invMoment_[i], nullProjector_[i]);
+      std::uint32_t* nb = neighbours_.data() + rows_.begin(i);
+      std::copy(rows[k].begin(), rows[k].end(), nb);
+      clampedFlag_[i] = computeRow(body, options_, i, nb, nb + rows[k].size(), weightedU_.data() + rows_.begin(i),
+                                   invMoment_[i], nullProjector_[i]);
     }
   });
-  spareOffsets_[1] = offsets_;
-  detail::patchCsr(np, particles, rows, offsets_, neighbours_, spareOffsets_[0], spareNeighbours_);
-  detail::patchCsr(np, particles, rowU, spareOffsets_[1], weightedU_, spareOffsets_[2], spareU_);
+  if (rows_.wasteful()) {
+    std::vector<std::uint32_t> spareN;
+    std::vector<Eigen::Vector3d> spareU;
+    detail::compactArray(rows_, neighbours_, spareN);
+    detail::compactArray(rows_, weightedU_, spareU);
+    rows_.assignCompact(detail::compactOffsets(rows_));
+    detail::reserveRoom(neighbours_);
+    detail::reserveRoom(weightedU_);
+  }
   clamped_ = 0;
   for (std::uint8_t f : clampedFlag_) clamped_ += f;
 }
@@ -135,12 +144,12 @@ void MlsModel::deformationGradients(const std::vector<Eigen::Vector3d>& position
   outF.resize(np);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& range) {
     for (std::size_t i = range.begin(); i != range.end(); ++i) {
-      if (offsets_[i + 1] == offsets_[i]) {
+      if (rows_.size(i) == 0) {
         outF[i] = Eigen::Matrix3d::Identity();
         continue;
       }
       Eigen::Matrix3d b = Eigen::Matrix3d::Zero();
-      for (std::uint32_t t = offsets_[i]; t < offsets_[i + 1]; ++t)
+      for (std::uint32_t t = rows_.begin(i); t < rows_.end(i); ++t)
         b += (positions[neighbours_[t]] - positions[i]) * weightedU_[t].transpose();
       // A rank-deficient moment leaves F without its missing directions; they map as the
       // identity so a particle with coplanar neighbours does not read as crushed flat.

@@ -151,26 +151,20 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   energy0_ = kineticEnergy() + potentialEnergy();
   counters_.kineticEnergy = 0.0;
   // The buffers a topology change writes, sized with room for growth and faulted in now.
-  const std::size_t nc = body_->cellCount(), nm = memCluster_.size() + memCluster_.size() / 4;
+  const std::size_t nc = body_->cellCount();
   detail::prewarm(scratch_.rowOf, room);
-  detail::prewarm(scratch_.offsets, room + 1);
   detail::prewarm(scratch_.removed, nc + nc / 4);
   detail::prewarm(scratch_.changed, nc + nc / 4);
-  for (auto& o : scratch_.graph.offsets) detail::prewarm(o, room + nc + 1);
-  detail::prewarm(scratch_.graph.data[0], particleCells_.cells.size() + particleCells_.cells.size() / 4);
-  detail::prewarm(scratch_.graph.data[1], graph_.neighbours.size() + graph_.neighbours.size() / 4);
-  detail::prewarm(spareCluster_, nm);
-  detail::prewarm(spareLocal_, nm);
-  detail::prewarm(spareQ_, nm);
-  detail::prewarm(spareWeight_, nm);
-  for (auto* v : {&memOffsets_, &memCluster_, &memLocal_})
+  detail::prewarm(scratch_.massChanged, room);
+  for (auto* v : {&memCluster_, &memLocal_})
     detail::reserveRoom(*v);
   detail::reserveRoom(memQ_);
   detail::reserveRoom(memWeight_);
-  detail::reserveRoom(graph_.offsets);
+  memRows_.reserve(room);
   detail::reserveRoom(graph_.neighbours);
-  detail::reserveRoom(particleCells_.offsets);
   detail::reserveRoom(particleCells_.cells);
+  graph_.rows.reserve(nc + nc / 4 + 64);
+  particleCells_.rows.reserve(room);
 }
 
 void Solver::computeDerived() {
@@ -202,9 +196,10 @@ void Solver::buildClustersFromLayout(const ClusterLayout& layout) {
     finishCluster(c, [&](std::uint32_t p) { return body_->restPositions[p]; });
     clusters_.push_back(std::move(c));
   }
-  std::vector<std::uint8_t> candidate(clusters_.size(), 1);
+  std::vector<std::uint8_t> candidate(clusters_.size(), 1), remove;
   std::size_t dropped = 0;
-  const std::size_t merged = mergeOrDropDegenerate(candidate, &dropped);
+  const std::size_t merged = mergeOrDropDegenerate(candidate, remove, &dropped);
+  compactClusters(remove, true);
   if (merged + dropped > 0) {
     std::ostringstream s;
     s << "solver: " << merged + dropped << " cluster(s) too small or flat to define a rotation ("
@@ -217,13 +212,19 @@ void Solver::buildClustersFromLayout(const ClusterLayout& layout) {
 void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::uint32_t)>& restOf,
                            std::size_t* outClamps) {
   c.particles = cellsParticles(*body_, c.cells);
+  c.restPos.resize(c.particles.size());
+  for (std::size_t k = 0; k < c.particles.size(); ++k) c.restPos[k] = restOf(c.particles[k]);
+  refreshClusterMasses(c, outClamps);
+  c.degenerate = isDegeneratePointSet(c.restPos, options_.clusters.degenerateRatio);
+}
+
+void Solver::refreshClusterMasses(Cluster& c, std::size_t* outClamps) {
+  // Everything that depends on the members' fit masses: mass, centre, offsets, A_qq.
   const std::size_t n = c.particles.size();
-  c.restPos.resize(n);
   c.q.resize(n);
   c.mass = 0.0;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   for (std::size_t k = 0; k < n; ++k) {
-    c.restPos[k] = restOf(c.particles[k]);
     const double m = fitMass_[c.particles[k]];
     c.mass += m;
     centre += m * c.restPos[k];
@@ -245,16 +246,16 @@ void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::
     *outClamps += static_cast<std::size_t>(clamped);
   else
     counters_.pseudoInverseClamps += static_cast<std::size_t>(clamped);
-  c.degenerate = isDegeneratePointSet(c.restPos, options_.clusters.degenerateRatio);
 }
 
 std::size_t Solver::mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
-                                          std::size_t* outDropped,
+                                          std::vector<std::uint8_t>& outRemoved, std::size_t* outDropped,
                                           const std::function<std::uint32_t(std::uint32_t)>* ownerOf,
-                                          std::vector<std::uint8_t>* outRefinished,
-                                          std::vector<std::uint8_t>* outRemoved) {
+                                          std::vector<std::uint8_t>* outRefinished) {
   std::size_t merged = 0, dropped = 0;
-  std::vector<std::uint8_t> remove(clusters_.size(), 0);
+  // Clusters the caller already flagged stay flagged (and are never a merge target).
+  std::vector<std::uint8_t> remove = outRemoved;
+  remove.resize(clusters_.size(), 0);
   std::vector<std::uint8_t> refinish(clusters_.size(), 0);
   bool anyDegenerate = false;
   for (std::size_t c = 0; c < clusters_.size() && c < candidate.size(); ++c)
@@ -309,29 +310,46 @@ std::size_t Solver::mergeOrDropDegenerate(const std::vector<std::uint8_t>& candi
     remove[c] = 1;
     ++counters_.degenerateClusters;
   }
-  for (std::size_t c = 0; c < clusters_.size(); ++c) {
-    if (!refinish[c]) continue;
-    Cluster& cl = clusters_[c];
-    // Keep the rest shape the cluster had for its old particles (it may be an embedding).
-    const std::vector<std::uint32_t> oldParticles = cl.particles;
-    const std::vector<Eigen::Vector3d> oldRest = cl.restPos;
-    finishCluster(cl, [&](std::uint32_t p) {
-      auto it = std::lower_bound(oldParticles.begin(), oldParticles.end(), p);
-      if (it != oldParticles.end() && *it == p) return oldRest[it - oldParticles.begin()];
-      return body_->restPositions[p];
-    });
-  }
+  for (std::size_t c = 0; c < clusters_.size(); ++c)
+    if (refinish[c]) refinishKeepingRest(clusters_[c], nullptr);
   if (outRefinished) *outRefinished = refinish;
-  if (outRemoved) *outRemoved = remove;
-  if (merged + dropped > 0) {
-    std::vector<Cluster> kept;
-    kept.reserve(clusters_.size());
-    for (std::size_t c = 0; c < clusters_.size(); ++c)
-      if (!remove[c]) kept.push_back(std::move(clusters_[c]));
-    clusters_ = std::move(kept);
-  }
   if (outDropped) *outDropped = dropped;
+  outRemoved = remove;
   return merged;
+}
+
+std::vector<std::uint32_t> Solver::compactClusters(const std::vector<std::uint8_t>& remove, bool keepOrder) {
+  // Removes the flagged clusters and returns each cluster's new index (none when removed).
+  // keepOrder: the survivors close up in order; otherwise each hole takes the last survivor,
+  // so only those few clusters change index (the memberships of the rest stay valid).
+  constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+  const std::size_t n = clusters_.size();
+  std::vector<std::uint32_t> finalOf(n, kNone);
+  std::size_t end = n;
+  if (keepOrder) {
+    end = 0;
+    for (std::size_t c = 0; c < n; ++c)
+      if (!remove[c]) {
+        if (end != c) clusters_[end] = std::move(clusters_[c]);
+        finalOf[c] = static_cast<std::uint32_t>(end++);
+      }
+  } else {
+    for (std::size_t c = 0; c < n; ++c)
+      if (!remove[c]) finalOf[c] = static_cast<std::uint32_t>(c);
+    for (std::size_t h = 0; h < end; ++h) {
+      if (!remove[h]) continue;
+      while (end > h + 1 && remove[end - 1]) --end;
+      if (end > h + 1) {
+        clusters_[h] = std::move(clusters_[end - 1]);
+        finalOf[end - 1] = static_cast<std::uint32_t>(h);
+        --end;
+      } else {
+        end = h;
+      }
+    }
+  }
+  clusters_.resize(end);
+  return finalOf;
 }
 
 void Solver::rebuildMemberships() {
@@ -358,19 +376,17 @@ void Solver::rebuildMemberships() {
         onMember(c, static_cast<std::size_t>(it - ps.begin()), *it);
     }
   };
-  memOffsets_.assign(np + 1, 0);
+  std::vector<std::uint32_t> offsets(np + 1, 0);
   tbb::parallel_for(std::size_t{0}, blocks, [&](std::size_t b) {
-    visit(b, [&](std::size_t, std::size_t, std::uint32_t p) { ++memOffsets_[p + 1]; });
+    visit(b, [&](std::size_t, std::size_t, std::uint32_t p) { ++offsets[p + 1]; });
   });
-  for (std::size_t p = 0; p < np; ++p) memOffsets_[p + 1] += memOffsets_[p];
-  memCluster_.resize(memOffsets_.back());
-  memLocal_.resize(memOffsets_.back());
-  memQ_.resize(memOffsets_.back());
-  memWeight_.assign(memOffsets_.back(), 0.0);
+  for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
+  memRows_.assignCompact(offsets);
+  resizeMemberships();
   tbb::parallel_for(std::size_t{0}, blocks, [&](std::size_t b) {
     const std::size_t first = b * kBlock, last = std::min(np, (b + 1) * kBlock);
-    std::vector<std::uint32_t> fill(memOffsets_.begin() + static_cast<std::ptrdiff_t>(first),
-                                    memOffsets_.begin() + static_cast<std::ptrdiff_t>(last));
+    std::vector<std::uint32_t> fill(offsets.begin() + static_cast<std::ptrdiff_t>(first),
+                                    offsets.begin() + static_cast<std::ptrdiff_t>(last));
     visit(b, [&](std::size_t c, std::size_t k, std::uint32_t p) {
       const std::uint32_t slot = fill[p - first]++;
       memCluster_[slot] = static_cast<std::uint32_t>(c);
@@ -384,9 +400,9 @@ void Solver::rebuildMemberships() {
 void Solver::normaliseParticle(std::size_t p) {
   // Uniform partition of unity, scaled by each cluster's fade while reclustering.
   double total = 0.0;
-  for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m)
+  for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
     total += clusters_[memCluster_[m]].fade;
-  for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m)
+  for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
     memWeight_[m] = total > 0.0 ? clusters_[memCluster_[m]].fade / total : 0.0;
 }
 
@@ -396,7 +412,41 @@ void Solver::renormaliseWeights(const std::vector<std::uint32_t>& particles) {
   });
 }
 
-std::size_t Solver::membershipCount() const { return memCluster_.size(); }
+std::size_t Solver::membershipCount() const { return memRows_.used(); }
+
+void Solver::resizeMemberships() {
+  const std::size_t n = memRows_.extent();
+  memCluster_.resize(n);
+  memLocal_.resize(n);
+  memQ_.resize(n);
+  memWeight_.resize(n, 0.0);
+}
+
+void Solver::compactMembershipsIfWasteful() {
+  if (!memRows_.wasteful()) return;
+  std::vector<std::uint32_t> spareU;
+  detail::compactArray(memRows_, memCluster_, spareU);
+  detail::compactArray(memRows_, memLocal_, spareU);
+  std::vector<Eigen::Vector3d> spareQ;
+  detail::compactArray(memRows_, memQ_, spareQ);
+  std::vector<double> spareW;
+  detail::compactArray(memRows_, memWeight_, spareW);
+  memRows_.assignCompact(detail::compactOffsets(memRows_));
+  for (auto* v : {&memCluster_, &memLocal_}) detail::reserveRoom(*v);
+  detail::reserveRoom(memQ_);
+  detail::reserveRoom(memWeight_);
+}
+
+Solver::MembershipTable Solver::memberships() const {
+  MembershipTable t;
+  t.offsets = detail::compactOffsets(memRows_);
+  for (std::size_t p = 0; p < memRows_.rows(); ++p)
+    for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+      t.clusters.push_back(memCluster_[m]);
+      t.weights.push_back(memWeight_[m]);
+    }
+  return t;
+}
 
 std::size_t Solver::passesPerStep() const {
   return static_cast<std::size_t>(options_.substeps) *
@@ -562,7 +612,7 @@ void Solver::applyGoals() {
       if (pinnedFlag_[p]) continue;
       const Eigen::Vector3d xp = x_[p];
       Eigen::Vector3d dx = Eigen::Vector3d::Zero();
-      for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
         const Pose& c = poses_[memCluster_[m]];
         if (c.alpha == 0.0) continue; // failed fit: no goal
         dx += (memWeight_[m] * c.alpha) * (c.T * memQ_[m] + c.xc - xp);
@@ -626,7 +676,7 @@ void Solver::damp(double h) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
       if (pinnedFlag_[p]) continue;
       Eigen::Vector3d dv = Eigen::Vector3d::Zero();
-      for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
         const Pose& c = poses_[memCluster_[m]];
         if (c.damp == 0.0) continue;
         const Eigen::Vector3d rigid = c.vc + c.omega.cross(x_[p] - c.dampCentre);
@@ -747,8 +797,8 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
         for (std::size_t c = 0; c < clusters_.size() && badCluster == std::numeric_limits<std::size_t>::max(); ++c)
           if (!clusters_[c].fitOk && !clusters_[c].particles.empty()) badCluster = c;
         const std::size_t p = tally.firstNan;
-        if (badCluster == std::numeric_limits<std::size_t>::max() && memOffsets_[p + 1] > memOffsets_[p])
-          badCluster = memCluster_[memOffsets_[p]];
+        if (badCluster == std::numeric_limits<std::size_t>::max() && memRows_.size(p) > 0)
+          badCluster = memCluster_[memRows_.begin(p)];
         m << tally.nans << " of " << np << " particles went non-finite in substep " << s
           << " (first: particle " << p << "; cluster ";
         if (badCluster == std::numeric_limits<std::size_t>::max()) m << "none";

@@ -12,6 +12,8 @@
 #include "incise/base/error.h"
 #include "incise/engine/solver.h"
 
+#include "csr_patch.h"
+
 namespace incise::engine {
 
 namespace {
@@ -34,13 +36,38 @@ void Solver::countNewMlsClamps(const std::vector<std::uint32_t>* rows) {
   }
 }
 
-void Solver::applyTopologyChange(const TopologyChange& change) {
-  const BodyDef& body = *body_;
-  const std::size_t oldNp = x_.size(), oldNc = graph_.offsets.size() - 1;
-  const std::size_t np = body.particleCount(), newNc = body.cellCount();
-  const bool incremental = options_.incrementalTopology;
+// What a change names, indexed for the cluster pass: flags over the old cells (removed) and
+// the new ones (changed or split off), and {source, new cell} sorted by source.
+struct Solver::ChangeIndex {
+  std::size_t oldNp = 0, oldNc = 0;
+  std::vector<std::array<std::uint32_t, 2>> newFrom;
+};
+
+// The clusters after the rebuild of the touched ones, before merges, with flags per cluster
+// (pieces appended at the end): `split` for every piece of a cluster that fell apart (their
+// members' rows change shape), `reshaped` for a touched cluster that stayed one piece at its
+// index (its untouched members keep their entry, with a new index and offset), `refreshed`
+// for an untouched one whose fit masses changed (new offsets only). redoRows: the particles
+// whose membership rows must be rebuilt.
+// What patchMembershipsAfterTopology needs, per final cluster and per old one.
+struct Solver::MembershipPatch {
+  std::vector<std::uint8_t> fromList, inPlace;
+  std::vector<std::uint32_t> finalOfOld; // untouched clusters (same index, same members)
+  std::vector<std::uint32_t> redoRows;
+};
+
+struct Solver::ClusterPass {
+  std::size_t oldCount = 0;
+  std::vector<std::uint8_t> candidate, split, reshaped, refreshed, remove;
+  std::vector<std::uint32_t> redoRows;
+};
+
+void Solver::checkChange(const TopologyChange& change, ChangeIndex& out) {
   // Consistency of the change with the body (only what the change names: the rest of the
   // body was validated before and has not moved).
+  const BodyDef& body = *body_;
+  const std::size_t oldNp = x_.size(), oldNc = graph_.rows.rows();
+  const std::size_t np = body.particleCount(), newNc = body.cellCount();
   if (change.oldParticleCount != oldNp || change.oldCellCount != oldNc)
     throw InputError("topology change: made for a body of " + std::to_string(change.oldParticleCount) +
                      " particles and " + std::to_string(change.oldCellCount) + " cells, but the solver has " +
@@ -60,38 +87,36 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
       throw InputError("topology change: new particle " + std::to_string(p) +
                        " needs a finite rest position and a mass > 0 g");
   // Whole-body flags live in buffers kept between changes (no fresh pages on a cut step).
-  std::vector<std::uint8_t>& removedFlag = scratch_.removed;
-  removedFlag.assign(oldNc, 0);
+  scratch_.removed.assign(oldNc, 0);
   for (std::uint32_t c : change.removedCells) {
     if (c >= oldNc) throw InputError("topology change: a removed cell id is out of range");
-    removedFlag[c] = 1;
+    scratch_.removed[c] = 1;
   }
-  std::vector<std::uint8_t>& changed = scratch_.changed;
-  changed.assign(newNc, 0);
+  scratch_.changed.assign(newNc, 0);
   for (std::uint32_t c : change.changedCells) {
     if (c >= newNc) throw InputError("topology change: a changed cell id is out of range");
-    changed[c] = 1;
+    scratch_.changed[c] = 1;
   }
-  // {source, new cell}, sorted by source: the cells each source hands to its clusters.
-  std::vector<std::array<std::uint32_t, 2>> newFrom;
+  out.oldNp = oldNp;
+  out.oldNc = oldNc;
+  out.newFrom.clear();
   for (const auto& nc : change.newCells) {
     if (nc[0] >= newNc || nc[0] < oldNc || nc[1] >= oldNc)
       throw InputError("topology change: a new cell or its source is out of range");
-    newFrom.push_back({nc[1], nc[0]});
-    changed[nc[0]] = 1;
+    out.newFrom.push_back({nc[1], nc[0]});
+    scratch_.changed[nc[0]] = 1;
   }
-  std::sort(newFrom.begin(), newFrom.end());
+  std::sort(out.newFrom.begin(), out.newFrom.end());
   for (std::size_t c : change.changedCells)
     for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
       if (body.cellParticles[k] >= np) throw InputError("topology change: a changed cell holds a particle out of range");
   for (std::uint32_t p : change.touchedParticles)
     if (p >= np) throw InputError("topology change: a touched particle is out of range");
+}
 
-  // A fade in progress would straddle the change; settle it first.
-  finishRecluster();
-  const double energyBefore = kineticEnergy() + potentialEnergy();
-
-  // Particle state: copies take their source's position and velocity (and pin).
+void Solver::copyNewParticles(const TopologyChange& change) {
+  // Copies take their source's position and velocity (and pin).
+  const std::size_t oldNp = x_.size();
   std::vector<std::uint32_t> pinSlot; // particle -> index in pinned_, built on demand
   for (std::size_t k = 0; k < change.newParticleSources.size(); ++k) {
     const std::uint32_t s = change.newParticleSources[k];
@@ -101,64 +126,85 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
     pinnedFlag_.push_back(pinnedFlag_[s]);
     if (pinnedFlag_[s]) {
       if (pinSlot.empty()) {
-        pinSlot.assign(oldNp, std::numeric_limits<std::uint32_t>::max());
+        pinSlot.assign(oldNp, kNone);
         for (std::size_t i = 0; i < pinned_.size(); ++i) pinSlot[pinned_[i]] = static_cast<std::uint32_t>(i);
       }
       pinTarget_.push_back(pinTarget_[pinSlot[s]]);
       pinned_.push_back(static_cast<std::uint32_t>(oldNp + k));
     }
   }
-  // Fit masses: a particle's mass changes only when one of its cells changed, so only the
-  // touched particles need it (the full rebuild redoes all, with the same result).
-  std::vector<std::pair<std::uint32_t, double>> oldFitMass; // touched particles only
+}
+
+void Solver::updateFitMassesAfter(const TopologyChange& change) {
+  // A particle's mass changes only when one of its cells changed, so only the touched
+  // particles need it (the full rebuild redoes all, with the same result). Flags in
+  // scratch_.massChanged the particles whose fit mass changed (new particles included).
+  const BodyDef& body = *body_;
+  const std::size_t np = body.particleCount(), oldNp = fitMass_.size();
+  std::vector<std::uint8_t>& flag = scratch_.massChanged;
+  flag.assign(np, 0);
   fitMass_.resize(np, 0.0);
   auto fitMassOf = [&](std::size_t p) {
     return body.masses[p] * (pinnedFlag_[p] ? options_.pinnedMassScale : 1.0);
   };
-  if (incremental) {
-    oldFitMass.reserve(change.touchedParticles.size());
-    for (std::uint32_t p : change.touchedParticles) {
-      oldFitMass.push_back({p, fitMass_[p]});
-      fitMass_[p] = fitMassOf(p);
-    }
-  } else {
-    for (std::uint32_t p : change.touchedParticles) oldFitMass.push_back({p, fitMass_[p]});
-    for (std::size_t p = 0; p < np; ++p) fitMass_[p] = fitMassOf(p);
+  for (std::uint32_t p : change.touchedParticles) {
+    const double m = fitMassOf(p);
+    flag[p] = p >= oldNp || m != fitMass_[p] ? 1 : 0;
+    fitMass_[p] = m;
   }
-  auto massChangedOf = [&](std::uint32_t p) {
-    const auto it = std::lower_bound(oldFitMass.begin(), oldFitMass.end(), std::make_pair(p, -1.0),
-                                     [](const auto& a, const auto& b) { return a.first < b.first; });
-    return it != oldFitMass.end() && it->first == p && (p >= oldNp || it->second != fitMass_[p]);
-  };
+  if (!options_.incrementalTopology)
+    for (std::size_t p = 0; p < np; ++p) fitMass_[p] = fitMassOf(p);
+}
 
-  if (incremental) {
-    updateCellGraph(body, change, particleCells_, graph_, &scratch_.graph);
-    mls_.update(body, change.touchedParticles);
+void Solver::updateNeighbourhoods(const TopologyChange& change) {
+  if (options_.incrementalTopology) {
+    updateCellGraph(*body_, change, particleCells_, graph_);
+    mls_.update(*body_, change.touchedParticles);
     countNewMlsClamps(&change.touchedParticles);
   } else {
-    graph_ = buildCellGraph(body);
-    particleCells_ = particleCellIncidence(body);
-    mls_ = MlsModel(body, options_.mls);
+    graph_ = buildCellGraph(*body_);
+    particleCells_ = particleCellIncidence(*body_);
+    mls_ = MlsModel(*body_, options_.mls);
     countNewMlsClamps(nullptr);
   }
+}
 
+void Solver::applyTopologyChange(const TopologyChange& change) {
+  ChangeIndex index;
+  checkChange(change, index);
+  // A fade in progress would straddle the change; settle it first.
+  finishRecluster();
+  const double energyBefore = kineticEnergy() + potentialEnergy();
+  copyNewParticles(change);
+  updateFitMassesAfter(change);
+  updateNeighbourhoods(change);
+  topoStats_ = TopologyStats{};
+  ClusterPass pass;
+  rebuildTouchedClusters(change, index, pass);
+  settleClusters(index, pass);
+  const std::size_t np = body_->particleCount();
+  for (std::size_t p = 0; p < np; ++p)
+    if (memRows_.size(p) == 0) ++topoStats_.looseParticles;
+  computeDerived();
+  // Mass moves between a particle and its copy; re-base so the drift keeps measuring the
+  // solver rather than the cut.
+  energy0_ += kineticEnergy() + potentialEnergy() - energyBefore;
+}
+
+void Solver::rebuildTouchedClusters(const TopologyChange& change, const ChangeIndex& index,
+                                    ClusterPass& pass) {
   // Clusters that may have changed: those holding a touched particle (a changed, removed or
-  // split cell has only touched particles, and only touched particles changed mass).
+  // split cell has only touched particles, and only touched particles changed mass). Each is
+  // rebuilt in parallel into its own slot; then the first piece of a cluster takes its index
+  // and further pieces are appended, so every other cluster keeps its index.
+  const bool incremental = options_.incrementalTopology;
+  const std::size_t oldNp = index.oldNp;
   std::vector<std::uint8_t>& maybe = scratch_.maybe;
   maybe.assign(clusters_.size(), incremental ? 0 : 1);
   if (incremental)
     for (std::uint32_t p : change.touchedParticles)
       if (p < oldNp)
-        for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) maybe[memCluster_[m]] = 1;
-
-  topoStats_ = TopologyStats{};
-  std::vector<Cluster> next;
-  std::vector<std::uint8_t> candidate, dirty;
-  std::vector<std::uint32_t> nextOfOld(clusters_.size(), kNone); // kept clusters only
-  std::vector<std::uint32_t> redoRows; // particles whose membership rows must be rebuilt
-  next.reserve(clusters_.size() + 16);
-  // The clusters that may have changed are rebuilt in parallel, each into its own slot (the
-  // pieces, or the cluster refinished in place); then all clusters are laid out in order.
+        for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) maybe[memCluster_[m]] = 1;
   struct Rebuilt {
     bool touched = false, massChanged = false;
     std::vector<Cluster> pieces;
@@ -172,114 +218,177 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
     for (std::size_t k = range.begin(); k != range.end(); ++k) {
       Cluster& c = clusters_[work[k]];
       Rebuilt& out = rebuiltOf[k];
-      std::vector<std::uint32_t> cells;
-      bool touched = false;
-      for (std::uint32_t oc : c.cells) {
-        if (removedFlag[oc]) {
-          touched = true;
-        } else {
-          cells.push_back(oc);
-          touched = touched || changed[oc];
-        }
-        for (auto it = std::lower_bound(newFrom.begin(), newFrom.end(), std::array<std::uint32_t, 2>{oc, 0});
-             it != newFrom.end() && (*it)[0] == oc; ++it) {
-          cells.push_back((*it)[1]);
-          touched = true;
-        }
-      }
-      std::sort(cells.begin(), cells.end());
-      cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
-      // Rest positions as the cluster knew them (it may hold an embedding after
-      // reclustering); a copied particle takes its source's.
-      const std::vector<std::uint32_t>& oldParticles = c.particles;
-      const std::vector<Eigen::Vector3d>& oldRest = c.restPos;
-      const RestLookup restOf = [&](std::uint32_t p) {
-        std::uint32_t key = p;
-        if (p >= oldNp) key = change.newParticleSources[p - oldNp];
-        auto it = std::lower_bound(oldParticles.begin(), oldParticles.end(), key);
-        if (it != oldParticles.end() && *it == key) return oldRest[it - oldParticles.begin()];
-        return body.restPositions[p];
-      };
-      out.touched = touched;
-      if (!touched) {
+      std::vector<std::uint32_t> cells = cellsAfterChange(c, index, &out.touched);
+      if (!out.touched) {
         // Same cells; redo the rest data only when a member's mass changed (a split vertex).
-        for (std::uint32_t p : c.particles) out.massChanged = out.massChanged || massChangedOf(p);
-        if (out.massChanged) {
-          const std::vector<std::uint32_t> keepParticles = c.particles;
-          const std::vector<Eigen::Vector3d> keepRest = c.restPos;
-          const RestLookup restOfKept = [&](std::uint32_t p) {
-            auto it = std::lower_bound(keepParticles.begin(), keepParticles.end(), p);
-            if (it != keepParticles.end() && *it == p) return keepRest[it - keepParticles.begin()];
-            return body.restPositions[p];
-          };
-          finishCluster(c, restOfKept, &out.clamps);
-        }
+        for (std::uint32_t p : c.particles) out.massChanged = out.massChanged || scratch_.massChanged[p];
+        if (out.massChanged) refreshClusterMasses(c, &out.clamps);
         continue;
       }
       const auto pieces = connectedPieces(cells, graph_);
-      for (const auto& piece : pieces) {
-        Cluster n;
-        n.cells = piece;
-        n.tissue = c.tissue;
-        n.seedCell = std::binary_search(piece.begin(), piece.end(), c.seedCell) && !removedFlag[c.seedCell]
-                         ? c.seedCell
-                         : piece.front();
-        n.Fp = c.Fp;
-        n.FpInv = c.FpInv;
-        n.hardening = c.hardening;
-        n.condFp = c.condFp;
-        n.T = c.T;
-        n.xc = c.xc;
-        finishCluster(n, restOf, &out.clamps);
-        out.pieces.push_back(std::move(n));
-      }
+      for (const auto& piece : pieces)
+        out.pieces.push_back(pieceOf(c, piece, change, index, pieces.size() == 1, &out.clamps));
     }
   });
-  for (std::size_t ci = 0, k = 0; ci < clusters_.size(); ++ci) {
-    Cluster& c = clusters_[ci];
-    if (!maybe[ci]) {
-      nextOfOld[ci] = static_cast<std::uint32_t>(next.size());
-      next.push_back(std::move(c));
-      candidate.push_back(0);
-      dirty.push_back(0);
-      continue;
-    }
-    Rebuilt& r = rebuiltOf[k++];
+  pass.oldCount = clusters_.size();
+  for (auto* flags : {&pass.candidate, &pass.split, &pass.reshaped, &pass.refreshed, &pass.remove})
+    flags->assign(pass.oldCount, 0);
+  pass.redoRows = change.touchedParticles;
+  std::vector<Cluster> appended;
+  for (std::size_t k = 0; k < work.size(); ++k) {
+    const std::size_t ci = work[k];
+    Rebuilt& r = rebuiltOf[k];
     counters_.pseudoInverseClamps += r.clamps;
     if (!r.touched) {
-      nextOfOld[ci] = r.massChanged ? kNone : static_cast<std::uint32_t>(next.size());
-      if (r.massChanged) redoRows.insert(redoRows.end(), c.particles.begin(), c.particles.end());
-      next.push_back(std::move(c));
-      candidate.push_back(0);
-      dirty.push_back(r.massChanged ? 1 : 0);
+      pass.refreshed[ci] = r.massChanged ? 1 : 0;
       continue;
     }
     ++topoStats_.clustersTouched;
-    if (r.pieces.size() > 1) ++topoStats_.clustersSplit;
-    redoRows.insert(redoRows.end(), c.particles.begin(), c.particles.end());
-    for (Cluster& n : r.pieces) {
-      redoRows.insert(redoRows.end(), n.particles.begin(), n.particles.end());
-      next.push_back(std::move(n));
-      candidate.push_back(1);
-      dirty.push_back(1);
+    if (r.pieces.empty()) { // every cell of it was removed
+      pass.redoRows.insert(pass.redoRows.end(), clusters_[ci].particles.begin(), clusters_[ci].particles.end());
+      clusters_[ci] = Cluster{};
+      clusters_[ci].degenerate = true;
+      pass.remove[ci] = 1;
+      continue;
+    }
+    const bool split = r.pieces.size() > 1;
+    if (split) {
+      ++topoStats_.clustersSplit;
+      pass.redoRows.insert(pass.redoRows.end(), clusters_[ci].particles.begin(), clusters_[ci].particles.end());
+    }
+    clusters_[ci] = std::move(r.pieces.front());
+    pass.candidate[ci] = 1;
+    (split ? pass.split : pass.reshaped)[ci] = 1;
+    for (std::size_t i = 1; i < r.pieces.size(); ++i) appended.push_back(std::move(r.pieces[i]));
+  }
+  for (Cluster& n : appended) {
+    pass.redoRows.insert(pass.redoRows.end(), n.particles.begin(), n.particles.end());
+    clusters_.push_back(std::move(n));
+    for (auto* flags : {&pass.reshaped, &pass.refreshed, &pass.remove}) flags->push_back(0);
+    pass.candidate.push_back(1);
+    pass.split.push_back(1);
+  }
+}
+
+std::vector<std::uint32_t> Solver::cellsAfterChange(const Cluster& c, const ChangeIndex& index,
+                                                    bool* outTouched) const {
+  // The cluster's cells after the change: removed ones dropped, split-off ones added.
+  std::vector<std::uint32_t> cells;
+  cells.reserve(c.cells.size() + 8);
+  bool touched = false;
+  for (std::uint32_t oc : c.cells) {
+    if (scratch_.removed[oc]) {
+      touched = true;
+    } else {
+      cells.push_back(oc);
+      touched = touched || scratch_.changed[oc];
+    }
+    for (auto it = std::lower_bound(index.newFrom.begin(), index.newFrom.end(), std::array<std::uint32_t, 2>{oc, 0});
+         it != index.newFrom.end() && (*it)[0] == oc; ++it) {
+      cells.push_back((*it)[1]);
+      touched = true;
     }
   }
-  clusters_ = std::move(next);
+  if (touched) {
+    std::sort(cells.begin(), cells.end());
+    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+  }
+  *outTouched = touched;
+  return cells;
+}
 
+void Solver::refinishKeepingRest(Cluster& c, std::size_t* ioClamps) {
+  // Keep the rest shape the cluster had for its particles (it may be an embedding).
+  const std::vector<std::uint32_t> keepParticles = c.particles;
+  const std::vector<Eigen::Vector3d> keepRest = c.restPos;
+  finishCluster(c, [&](std::uint32_t p) {
+    auto it = std::lower_bound(keepParticles.begin(), keepParticles.end(), p);
+    if (it != keepParticles.end() && *it == p) return keepRest[it - keepParticles.begin()];
+    return body_->restPositions[p];
+  }, ioClamps);
+}
+
+Solver::Cluster Solver::pieceOf(const Cluster& c, const std::vector<std::uint32_t>& piece,
+                                const TopologyChange& change, const ChangeIndex& index, bool whole,
+                                std::size_t* ioClamps) {
+  // A connected piece of a touched cluster: its plastic state and pose, and the rest
+  // positions as the cluster knew them (it may hold an embedding after reclustering); a
+  // copied particle takes its source's.
+  Cluster n;
+  n.cells = piece;
+  n.tissue = c.tissue;
+  n.seedCell = std::binary_search(piece.begin(), piece.end(), c.seedCell) && !scratch_.removed[c.seedCell]
+                   ? c.seedCell
+                   : piece.front();
+  n.Fp = c.Fp;
+  n.FpInv = c.FpInv;
+  n.hardening = c.hardening;
+  n.condFp = c.condFp;
+  n.T = c.T;
+  n.xc = c.xc;
+  const std::size_t oldNp = index.oldNp;
+  const RestLookup restOf = [&](std::uint32_t p) {
+    std::uint32_t key = p;
+    if (p >= oldNp) key = change.newParticleSources[p - oldNp];
+    auto it = std::lower_bound(c.particles.begin(), c.particles.end(), key);
+    if (it != c.particles.end() && *it == key) return c.restPos[it - c.particles.begin()];
+    return body_->restPositions[p];
+  };
+  if (!whole) {
+    finishCluster(n, restOf, ioClamps);
+    return n;
+  }
+  // The cluster stayed one piece: an untouched member keeps its cells, so it stays; a touched
+  // particle is a member when one of its cells is in the piece. One merge of the two sorted
+  // lists instead of collecting the particles of every cell.
+  auto inPiece = [&](std::uint32_t t) {
+    for (std::uint32_t u = particleCells_.rows.begin(t); u < particleCells_.rows.end(t); ++u)
+      if (std::binary_search(piece.begin(), piece.end(), particleCells_.cells[u])) return true;
+    return false;
+  };
+  const std::vector<std::uint32_t>& old = c.particles;
+  const std::vector<std::uint32_t>& touched = change.touchedParticles;
+  n.particles.reserve(old.size() + 16);
+  n.restPos.reserve(old.size() + 16);
+  std::size_t i = 0, j = 0;
+  while (i < old.size() || j < touched.size()) {
+    const std::uint32_t a = i < old.size() ? old[i] : kNone, b = j < touched.size() ? touched[j] : kNone;
+    if (a < b) {
+      n.particles.push_back(a);
+      n.restPos.push_back(c.restPos[i++]);
+      continue;
+    }
+    if (inPiece(b)) {
+      n.particles.push_back(b);
+      n.restPos.push_back(a == b ? c.restPos[i] : restOf(b));
+    }
+    i += a == b ? 1 : 0;
+    ++j;
+  }
+  refreshClusterMasses(n, ioClamps);
+  n.degenerate = isDegeneratePointSet(n.restPos, options_.clusters.degenerateRatio);
+  return n;
+}
+
+void Solver::settleClusters(const ChangeIndex& index, ClusterPass& pass) {
+  // Merges or drops degenerate pieces, closes the holes (each takes the last cluster), and
+  // brings the memberships up to date.
+  const bool incremental = options_.incrementalTopology;
   std::size_t dropped = 0;
-  std::vector<std::uint8_t> refinished, removedClusters;
+  std::vector<std::uint8_t> refinished;
   if (incremental) {
-    // The lowest non-degenerate cluster of a particle: its kept clusters from the old rows,
-    // and the rebuilt ones (few) searched directly.
+    // The lowest non-degenerate cluster of a particle: the clusters of its old row that the
+    // change left alone, and the rebuilt ones (few) searched directly.
     std::vector<std::uint32_t> rebuilt;
-    for (std::size_t c = 0; c < dirty.size(); ++c)
-      if (dirty[c]) rebuilt.push_back(static_cast<std::uint32_t>(c));
+    for (std::size_t c = 0; c < pass.split.size(); ++c)
+      if (pass.split[c] || pass.reshaped[c]) rebuilt.push_back(static_cast<std::uint32_t>(c));
     const std::function<std::uint32_t(std::uint32_t)> ownerOf = [&](std::uint32_t p) {
       std::uint32_t best = kNone;
-      if (p < oldNp)
-        for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
-          const std::uint32_t n = nextOfOld[memCluster_[m]];
-          if (n != kNone && !clusters_[n].degenerate) best = std::min(best, n);
+      if (p < index.oldNp)
+        for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+          const std::uint32_t c = memCluster_[m];
+          if (!pass.split[c] && !pass.reshaped[c] && !pass.remove[c] && !clusters_[c].degenerate)
+            best = std::min(best, c);
         }
       for (std::uint32_t c : rebuilt) {
         if (c >= best) break;
@@ -288,129 +397,97 @@ void Solver::applyTopologyChange(const TopologyChange& change) {
       }
       return best;
     };
-    topoStats_.piecesMerged = mergeOrDropDegenerate(candidate, &dropped, &ownerOf, &refinished, &removedClusters);
+    topoStats_.piecesMerged = mergeOrDropDegenerate(pass.candidate, pass.remove, &dropped, &ownerOf, &refinished);
   } else {
-    topoStats_.piecesMerged = mergeOrDropDegenerate(candidate, &dropped);
+    topoStats_.piecesMerged = mergeOrDropDegenerate(pass.candidate, pass.remove, &dropped, nullptr, &refinished);
   }
   topoStats_.piecesDropped = dropped;
-
-  if (incremental) {
-    // Old cluster -> final index (kNone when rebuilt), after the merges removed some.
-    std::vector<std::uint32_t> finalOfNext(dirty.size(), kNone);
-    std::vector<std::uint8_t> finalDirty;
-    std::uint32_t k = 0;
-    for (std::size_t c = 0; c < dirty.size(); ++c) {
-      if (removedClusters[c]) continue;
-      finalOfNext[c] = k++;
-      finalDirty.push_back(dirty[c] || refinished[c]);
-    }
-    std::vector<std::uint32_t> finalOfOld(nextOfOld.size(), kNone);
-    for (std::size_t c = 0; c < nextOfOld.size(); ++c)
-      if (nextOfOld[c] != kNone && !refinished[nextOfOld[c]]) finalOfOld[c] = finalOfNext[nextOfOld[c]];
-    for (std::size_t c = 0; c < dirty.size(); ++c)
-      if (refinished[c]) {
-        const auto& ps = clusters_[finalOfNext[c]].particles;
-        redoRows.insert(redoRows.end(), ps.begin(), ps.end());
-      }
-    for (std::size_t p = oldNp; p < np; ++p) redoRows.push_back(static_cast<std::uint32_t>(p));
-    patchMembershipsAfterTopology(finalOfOld, finalDirty, std::move(redoRows));
-  } else {
+  for (std::size_t c = 0; c < clusters_.size(); ++c)
+    if (pass.remove[c]) pass.redoRows.insert(pass.redoRows.end(), clusters_[c].particles.begin(), clusters_[c].particles.end());
+  const std::vector<std::uint32_t> finalOf = compactClusters(pass.remove, false);
+  if (!incremental) {
     rebuildMemberships();
+    return;
   }
-  for (std::size_t p = 0; p < np; ++p)
-    if (memOffsets_[p + 1] == memOffsets_[p]) ++topoStats_.looseParticles;
-  computeDerived();
-  // Mass moves between a particle and its copy; re-base so the drift keeps measuring the
-  // solver rather than the cut.
-  energy0_ += kineticEnergy() + potentialEnergy() - energyBefore;
+  // A cluster whose members' rows change shape (split, or moved to a new index) has all its
+  // members redone; one that only changed values is patched in place in the other rows.
+  MembershipPatch patch;
+  patch.fromList.assign(clusters_.size(), 0);
+  patch.inPlace.assign(clusters_.size(), 0);
+  patch.finalOfOld.assign(pass.oldCount, kNone);
+  for (std::size_t c = 0; c < finalOf.size(); ++c) {
+    const std::uint32_t f = finalOf[c];
+    if (f == kNone) continue;
+    const bool reshape = pass.split[c] || f != c;
+    const bool values = pass.reshaped[c] || pass.refreshed[c] || refinished[c];
+    if (reshape) pass.redoRows.insert(pass.redoRows.end(), clusters_[f].particles.begin(), clusters_[f].particles.end());
+    patch.fromList[f] = reshape || values ? 1 : 0;
+    patch.inPlace[f] = !reshape && values ? 1 : 0;
+    if (!reshape && !values && c < pass.oldCount) patch.finalOfOld[c] = f;
+  }
+  for (std::size_t p = index.oldNp; p < body_->particleCount(); ++p) pass.redoRows.push_back(static_cast<std::uint32_t>(p));
+  patch.redoRows = std::move(pass.redoRows);
+  patchMembershipsAfterTopology(patch);
 }
 
-void Solver::resizeSpareMemberships(std::size_t entries) {
-  spareCluster_.resize(entries);
-  spareLocal_.resize(entries);
-  spareQ_.resize(entries);
-  spareWeight_.resize(entries);
-}
-
-void Solver::swapSpareMemberships(std::vector<std::uint32_t>& ioOffsets) {
-  // The previous arrays become the next patch's buffers: no fresh pages on the hot path.
-  memOffsets_.swap(ioOffsets);
-  memCluster_.swap(spareCluster_);
-  memLocal_.swap(spareLocal_);
-  memQ_.swap(spareQ_);
-  memWeight_.swap(spareWeight_);
-}
-
-void Solver::patchMembershipsAfterTopology(const std::vector<std::uint32_t>& finalOfOld,
-                                           const std::vector<std::uint8_t>& dirty,
-                                           std::vector<std::uint32_t> redoRows) {
-  // Rows of particles outside redoRows hold only kept clusters: copied with the cluster ids
-  // renumbered (the renumbering keeps their order). Rows in redoRows are rebuilt from the
-  // kept clusters of their old row and the dirty clusters that hold them now, in cluster
-  // order, as rebuildMemberships would.
-  const std::size_t np = body_->particleCount(), oldNp = memOffsets_.size() - 1;
-  std::sort(redoRows.begin(), redoRows.end());
-  redoRows.erase(std::unique(redoRows.begin(), redoRows.end()), redoRows.end());
+void Solver::patchMembershipsAfterTopology(MembershipPatch& patch) {
+  // Rows outside redoRows keep their shape: their clusters kept their index, and only the
+  // entries of inPlace clusters get their new member index and offset. Rows in redoRows are
+  // rebuilt from the untouched clusters of their old row and the fromList clusters that hold
+  // them now, in cluster order, as rebuildMemberships would, and written in place where they
+  // fit.
+  const std::size_t np = body_->particleCount(), oldNp = memRows_.rows();
+  std::vector<std::uint32_t>& redo = patch.redoRows;
+  std::sort(redo.begin(), redo.end());
+  redo.erase(std::unique(redo.begin(), redo.end()), redo.end());
   std::vector<std::uint32_t>& rowOf = scratch_.rowOf;
   rowOf.assign(np, kNone);
-  for (std::size_t k = 0; k < redoRows.size(); ++k) rowOf[redoRows[k]] = static_cast<std::uint32_t>(k);
-  // {cluster, index of the particle in it} per redo row: kept clusters keep their member
+  for (std::size_t k = 0; k < redo.size(); ++k) rowOf[redo[k]] = static_cast<std::uint32_t>(k);
+  // {cluster, index of the particle in it} per redo row: untouched clusters keep their member
   // index, and a rebuilt cluster knows it from its own particle list.
-  std::vector<std::vector<std::array<std::uint32_t, 2>>> rows(redoRows.size());
-  for (std::size_t k = 0; k < redoRows.size(); ++k) {
-    const std::uint32_t p = redoRows[k];
+  std::vector<std::vector<std::array<std::uint32_t, 2>>> rows(redo.size());
+  for (std::size_t k = 0; k < redo.size(); ++k) {
+    const std::uint32_t p = redo[k];
     if (p >= oldNp) continue;
-    for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m)
-      if (finalOfOld[memCluster_[m]] != kNone) rows[k].push_back({finalOfOld[memCluster_[m]], memLocal_[m]});
+    for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
+      if (patch.finalOfOld[memCluster_[m]] != kNone) rows[k].push_back({patch.finalOfOld[memCluster_[m]], memLocal_[m]});
   }
   for (std::size_t c = 0; c < clusters_.size(); ++c) {
-    if (!dirty[c]) continue;
-    const auto& ps = clusters_[c].particles;
-    for (std::size_t i = 0; i < ps.size(); ++i) {
-      if (rowOf[ps[i]] == kNone)
-        throw std::logic_error("topology change: a rebuilt cluster holds particle " + std::to_string(ps[i]) +
-                               " whose row was not scheduled");
-      rows[rowOf[ps[i]]].push_back({static_cast<std::uint32_t>(c), static_cast<std::uint32_t>(i)});
-    }
-  }
-  for (auto& r : rows) std::sort(r.begin(), r.end());
-
-  std::vector<std::uint32_t>& offsets = scratch_.offsets;
-  offsets.assign(np + 1, 0);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
-    for (std::size_t p = r.begin(); p != r.end(); ++p)
-      offsets[p + 1] = rowOf[p] != kNone ? static_cast<std::uint32_t>(rows[rowOf[p]].size())
-                                         : memOffsets_[p + 1] - memOffsets_[p];
-  });
-  for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
-  resizeSpareMemberships(offsets.back());
-  std::vector<std::uint32_t>& cl = spareCluster_;
-  std::vector<std::uint32_t>& loc = spareLocal_;
-  std::vector<Eigen::Vector3d>& q = spareQ_;
-  std::vector<double>& w = spareWeight_;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
-    for (std::size_t p = r.begin(); p != r.end(); ++p) {
-      std::uint32_t o = offsets[p];
-      if (rowOf[p] == kNone) {
-        for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m, ++o) {
-          cl[o] = finalOfOld[memCluster_[m]];
-          loc[o] = memLocal_[m];
-          q[o] = memQ_[m];
-          w[o] = memWeight_[m];
-        }
+    if (!patch.fromList[c]) continue;
+    const Cluster& cl = clusters_[c];
+    for (std::size_t i = 0; i < cl.particles.size(); ++i) {
+      const std::uint32_t p = cl.particles[i];
+      if (rowOf[p] != kNone) {
+        rows[rowOf[p]].push_back({static_cast<std::uint32_t>(c), static_cast<std::uint32_t>(i)});
         continue;
       }
-      for (const auto& [c, k] : rows[rowOf[p]]) {
-        cl[o] = c;
-        loc[o] = k;
-        q[o] = clusters_[c].q[k];
-        w[o] = 0.0;
-        ++o;
-      }
+      std::uint32_t m = memRows_.begin(p);
+      while (m < memRows_.end(p) && memCluster_[m] != c) ++m;
+      if (!patch.inPlace[c] || m == memRows_.end(p))
+        throw std::logic_error("topology change: cluster " + std::to_string(c) + " holds particle " +
+                               std::to_string(p) + " whose row was not scheduled");
+      memLocal_[m] = static_cast<std::uint32_t>(i);
+      memQ_[m] = cl.q[i];
     }
-  });
-  swapSpareMemberships(offsets);
-  renormaliseWeights(redoRows);
+  }
+  memRows_.growRows(np);
+  for (std::size_t k = 0; k < redo.size(); ++k) {
+    std::sort(rows[k].begin(), rows[k].end());
+    memRows_.place(redo[k], static_cast<std::uint32_t>(rows[k].size()));
+  }
+  resizeMemberships();
+  for (std::size_t k = 0; k < redo.size(); ++k) {
+    std::uint32_t o = memRows_.begin(redo[k]);
+    for (const auto& [c, i] : rows[k]) {
+      memCluster_[o] = c;
+      memLocal_[o] = i;
+      memQ_[o] = clusters_[c].q[i];
+      memWeight_[o] = 0.0;
+      ++o;
+    }
+  }
+  renormaliseWeights(redo);
+  compactMembershipsIfWasteful();
 }
 
 // ---------------------------------------------------------------------------------------
@@ -451,7 +528,8 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
                               const std::vector<std::uint32_t>& renormalise) {
   // One streaming pass over the particle-major arrays instead of a rebuild: drop the entries
   // of the removed cluster (ids above it shift down by one, as in clusters_), and append the
-  // entries of the cluster added last (the largest id, so lists stay sorted).
+  // entries of the cluster added last (the largest id, so lists stay sorted). The result is
+  // laid out compactly.
   const std::size_t np = body_->particleCount();
   const std::uint32_t addedId = appended ? static_cast<std::uint32_t>(clusters_.size() - 1) : kNone;
   std::vector<std::uint32_t> addedLocal(np, kNone);
@@ -464,20 +542,18 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
       std::uint32_t n = 0;
-      for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) n += memCluster_[m] != removedId;
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) n += memCluster_[m] != removedId;
       offsets[p + 1] = n + (addedLocal[p] != kNone ? 1u : 0u);
     }
   });
   for (std::size_t p = 0; p < np; ++p) offsets[p + 1] += offsets[p];
-  resizeSpareMemberships(offsets.back());
-  std::vector<std::uint32_t>& cl = spareCluster_;
-  std::vector<std::uint32_t>& loc = spareLocal_;
-  std::vector<Eigen::Vector3d>& q = spareQ_;
-  std::vector<double>& w = spareWeight_;
+  std::vector<std::uint32_t> cl(offsets.back()), loc(offsets.back());
+  std::vector<Eigen::Vector3d> q(offsets.back());
+  std::vector<double> w(offsets.back());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
       std::uint32_t o = offsets[p];
-      for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
         const std::uint32_t c = memCluster_[m];
         if (c == removedId) continue;
         cl[o] = (removedId != kNone && c > removedId) ? c - 1 : c;
@@ -494,7 +570,14 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
       }
     }
   });
-  swapSpareMemberships(offsets);
+  memCluster_.swap(cl);
+  memLocal_.swap(loc);
+  memQ_.swap(q);
+  memWeight_.swap(w);
+  memRows_.assignCompact(offsets);
+  for (auto* v : {&memCluster_, &memLocal_}) detail::reserveRoom(*v);
+  detail::reserveRoom(memQ_);
+  detail::reserveRoom(memWeight_);
   renormaliseWeights(renormalise);
 }
 
@@ -535,7 +618,7 @@ void Solver::startRecluster(std::size_t ci) {
   for (int ring = 0; ring < 2; ++ring) {
     std::vector<std::uint32_t> grown = region;
     for (std::uint32_t c : region)
-      for (std::uint32_t t = graph_.offsets[c]; t < graph_.offsets[c + 1]; ++t)
+      for (std::uint32_t t = graph_.rows.begin(c); t < graph_.rows.end(c); ++t)
         grown.push_back(graph_.neighbours[t]);
     std::sort(grown.begin(), grown.end());
     grown.erase(std::unique(grown.begin(), grown.end()), grown.end());
@@ -548,7 +631,7 @@ void Solver::startRecluster(std::size_t ci) {
       const std::uint32_t p = regionParticles[k];
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
       double wsum = 0.0;
-      for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
         const Cluster& c = clusters_[memCluster_[m]];
         const Eigen::Vector3d r0 = c.restPos[memLocal_[m]] - c.restCentre;
         sum += memWeight_[m] * (c.restCentre + c.Fp * r0);

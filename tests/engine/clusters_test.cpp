@@ -15,9 +15,9 @@ TEST(CellGraph, LatticeCellsTouchTheirTwentySixNeighbours) {
   const BodyDef body = makeLatticeBody({3, 3, 3}, 1.0);
   const CellGraph g = buildCellGraph(body);
   const std::uint32_t centre = latticeCellId({3, 3, 3}, 1, 1, 1);
-  EXPECT_EQ(g.offsets[centre + 1] - g.offsets[centre], 26u);
+  EXPECT_EQ(g.rows.size(centre), 26u);
   const std::uint32_t corner = latticeCellId({3, 3, 3}, 0, 0, 0);
-  EXPECT_EQ(g.offsets[corner + 1] - g.offsets[corner], 7u);
+  EXPECT_EQ(g.rows.size(corner), 7u);
 }
 
 TEST(SeedClusters, CoverEveryCellWithConnectedClusters) {

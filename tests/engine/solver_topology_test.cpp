@@ -31,6 +31,14 @@ SimulationOptions options(bool incremental) {
   return o;
 }
 
+/// The graph's rows, whatever their layout.
+std::vector<std::vector<std::uint32_t>> rowsOf(const CellGraph& g) {
+  std::vector<std::vector<std::uint32_t>> rows(g.rows.rows());
+  for (std::size_t c = 0; c < rows.size(); ++c)
+    rows[c].assign(g.neighbours.begin() + g.rows.begin(c), g.neighbours.begin() + g.rows.end(c));
+  return rows;
+}
+
 /// Everything the topology update builds, compared exactly (MLS F within 1e-12).
 void expectSameSolvers(const Solver& a, const Solver& b, const std::string& when) {
   SCOPED_TRACE(when);
@@ -38,15 +46,14 @@ void expectSameSolvers(const Solver& a, const Solver& b, const std::string& when
   for (std::size_t c = 0; c < a.clusterCount(); ++c) {
     EXPECT_EQ(a.clusterCells(c), b.clusterCells(c)) << "cluster " << c;
     EXPECT_EQ(a.clusterParticles(c), b.clusterParticles(c)) << "cluster " << c;
+    EXPECT_EQ(a.clusterParticles(c), cellsParticles(a.body(), a.clusterCells(c))) << "cluster " << c;
   }
-  EXPECT_EQ(a.membershipOffsets(), b.membershipOffsets());
-  EXPECT_EQ(a.membershipClusters(), b.membershipClusters());
-  EXPECT_EQ(a.membershipWeights(), b.membershipWeights());
-  EXPECT_EQ(a.cellGraph().offsets, b.cellGraph().offsets);
-  EXPECT_EQ(a.cellGraph().neighbours, b.cellGraph().neighbours);
-  const CellGraph fresh = buildCellGraph(a.body());
-  EXPECT_EQ(a.cellGraph().offsets, fresh.offsets);
-  EXPECT_EQ(a.cellGraph().neighbours, fresh.neighbours);
+  const Solver::MembershipTable ma = a.memberships(), mb = b.memberships();
+  EXPECT_EQ(ma.offsets, mb.offsets);
+  EXPECT_EQ(ma.clusters, mb.clusters);
+  EXPECT_EQ(ma.weights, mb.weights);
+  EXPECT_EQ(rowsOf(a.cellGraph()), rowsOf(b.cellGraph()));
+  EXPECT_EQ(rowsOf(a.cellGraph()), rowsOf(buildCellGraph(a.body())));
   const auto fa = a.deformationGradients(), fb = b.deformationGradients();
   ASSERT_EQ(fa.size(), fb.size());
   double worst = 0;
@@ -126,4 +133,31 @@ TEST(SolverTopology, ExcisionMatchesAFullRebuild) {
   expectSameSolvers(*inc.solver(), *full.solver(), "after the excision");
   const MapValidation v = inc.map().validate();
   EXPECT_TRUE(healthyAfterCut(v)) << (v.problems.empty() ? "" : v.problems.front());
+}
+
+TEST(SolverTopology, ClustersACutDoesNotTouchKeepTheirIndex) {
+  // Pieces of a cluster that falls apart are appended and a removed cluster's slot takes the
+  // last one, so at most touched + removed indices change: the memberships of the rest of the
+  // body stay valid without being rewritten.
+  Simulation sim(slab(10, 6, 4), options(true));
+  const Solver& solver = *sim.solver();
+  std::vector<std::vector<std::uint32_t>> before;
+  for (std::size_t c = 0; c < solver.clusterCount(); ++c) before.push_back(solver.clusterCells(c));
+  ASSERT_GT(before.size(), 20u);
+  double t = 0;
+  std::size_t touched = 0, removed = 0, split = 0;
+  for (int s = 0; s < 8; ++s) {
+    t += 1.0 / 60.0;
+    sim.step(t, {bladeStep(2.4, -1.0 + s, s + 0.0, -1.0, 5.0)});
+    const TopologyStats& st = solver.lastTopologyStats();
+    touched += st.clustersTouched;
+    split += st.clustersSplit;
+    removed += st.piecesMerged + st.piecesDropped;
+  }
+  ASSERT_GT(split, 0u); // pieces were appended: with pieces placed in order, every later index would shift
+  std::size_t changedIndices = 0;
+  for (std::size_t c = 0; c < before.size(); ++c)
+    if (c >= solver.clusterCount() || solver.clusterCells(c) != before[c]) ++changedIndices;
+  EXPECT_LE(changedIndices, touched + removed);
+  EXPECT_LT(changedIndices, before.size() / 2);
 }

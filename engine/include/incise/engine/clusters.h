@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "incise/engine/body.h"
+#include "incise/engine/row_slots.h"
 #include "incise/engine/topology_change.h"
 
 namespace incise::engine {
@@ -27,18 +28,18 @@ struct ClusterOptions {
   double degenerateRatio = 1e-6;
 };
 
-/// Cell adjacency through shared particles, CSR: the neighbours of cell c are
-/// neighbours[offsets[c] .. offsets[c+1]), sorted, without c itself.
+/// Cell adjacency through shared particles: the neighbours of cell c are
+/// neighbours[rows.begin(c) .. rows.end(c)), sorted, without c itself.
 struct CellGraph {
-  std::vector<std::uint32_t> offsets{0}; ///< size cells + 1
+  RowSlots rows;                         ///< one row per cell
   std::vector<std::uint32_t> neighbours; ///< cell ids
 };
 
-/// Cells of every particle, CSR: the cells of particle p are cells[offsets[p] .. offsets[p+1]),
+/// Cells of every particle: the cells of particle p are cells[rows.begin(p) .. rows.end(p)),
 /// sorted.
 struct ParticleCells {
-  std::vector<std::uint32_t> offsets{0}; ///< size particles + 1
-  std::vector<std::uint32_t> cells;      ///< cell ids
+  RowSlots rows;                    ///< one row per particle
+  std::vector<std::uint32_t> cells; ///< cell ids
 };
 
 /// Builds the particle -> cells incidence of a body.
@@ -46,21 +47,16 @@ ParticleCells particleCellIncidence(const BodyDef& body);
 
 /// Brings the incidence and the cell graph of a body up to date after a topology change that
 /// edited the body in place: only the rows of the touched particles, of the changed, new and
-/// removed cells and of their neighbours are recomputed; the rest is copied. The result
-/// equals particleCellIncidence and buildCellGraph of the updated body.
+/// removed cells and of their neighbours are recomputed, in place where they fit; the other
+/// rows stay as they are. The rows equal particleCellIncidence and buildCellGraph of the
+/// updated body.
 /// @param[in]     body        the updated body
 /// @param[in]     change      what changed (TopologyChange::touchedParticles must be complete)
 /// @param[in,out] ioIncidence the incidence of the body before the change
 /// @param[in,out] ioGraph     the cell graph of the body before the change
-/// @param[in,out] ioScratch   optional buffers kept between calls (whole-body sized; reusing
-///                            them spares the page faults of fresh allocations)
 /// @return the cells whose graph row was recomputed (sorted)
-struct CellGraphScratch {
-  std::vector<std::uint32_t> offsets[2], data[2];
-};
 std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyChange& change,
-                                           ParticleCells& ioIncidence, CellGraph& ioGraph,
-                                           CellGraphScratch* ioScratch = nullptr);
+                                           ParticleCells& ioIncidence, CellGraph& ioGraph);
 
 /// Which cells each cluster holds.
 struct ClusterLayout {

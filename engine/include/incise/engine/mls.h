@@ -15,6 +15,7 @@
 #include <Eigen/Core>
 
 #include "incise/engine/body.h"
+#include "incise/engine/row_slots.h"
 
 namespace incise::engine {
 
@@ -62,8 +63,8 @@ public:
   bool clamped(std::size_t p) const { return clampedFlag_[p] != 0; }
 
   /// Recomputes the rows of some particles after a topology change edited the body in place
-  /// (new particles appended): their neighbours (from body.edges), weights and moments; the
-  /// other rows are copied. The result equals MlsModel(body, options) when @p particles holds
+  /// (new particles appended): their neighbours (from body.edges), weights and moments,
+  /// written in place where they fit; the other rows stay as they are. The result equals MlsModel(body, options) when @p particles holds
   /// every particle whose edges changed.
   /// @param[in] body      the updated body
   /// @param[in] particles sorted, unique particle ids (new particles included)
@@ -72,17 +73,16 @@ public:
   std::size_t size() const { return invMoment_.size(); }
 
 private:
-  std::vector<std::uint32_t> offsets_{0};     // CSR over particles
-  std::vector<std::uint32_t> neighbours_;     // neighbour ids
+  RowSlots rows_;                             // each particle's run in the two arrays below
+  std::vector<std::uint32_t> neighbours_;     // neighbour ids, sorted per particle
   std::vector<Eigen::Vector3d> weightedU_;    // w_ij u_ij per neighbour
   std::vector<Eigen::Matrix3d> invMoment_;    // pseudo-inverse of sum w u u^T per particle
   std::vector<Eigen::Matrix3d> nullProjector_; // onto the clamped directions (zero if none)
   std::vector<std::uint8_t> clampedFlag_;     // per particle: the moment needed a clamp
   std::size_t clamped_ = 0;
   MlsOptions options_;
-  // Buffers reused by update() (whole-body sized: fresh ones would fault in new pages).
-  std::vector<std::uint32_t> spareOffsets_[3], spareNeighbours_, rowScratch_;
-  std::vector<Eigen::Vector3d> spareU_;
+  // Buffer reused by update() (whole-body sized: a fresh one would fault in new pages).
+  std::vector<std::uint32_t> rowScratch_;
 };
 
 /// A point embedded into nearby particles: its world position is the linear combination

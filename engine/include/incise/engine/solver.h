@@ -35,6 +35,7 @@
 #include "incise/engine/body.h"
 #include "incise/engine/clusters.h"
 #include "incise/engine/mls.h"
+#include "incise/engine/row_slots.h"
 #include "incise/engine/topology_change.h"
 
 namespace incise::engine {
@@ -154,11 +155,13 @@ public:
   const std::vector<std::uint32_t>& pinnedParticles() const { return pinned_; }
   /// The cell adjacency in use (for tests).
   const CellGraph& cellGraph() const { return graph_; }
-  /// Per-particle cluster memberships, particle-major (for tests): clusters of particle p are
-  /// membershipClusters()[membershipOffsets()[p] .. membershipOffsets()[p+1]), with weights.
-  const std::vector<std::uint32_t>& membershipOffsets() const { return memOffsets_; }
-  const std::vector<std::uint32_t>& membershipClusters() const { return memCluster_; }
-  const std::vector<double>& membershipWeights() const { return memWeight_; }
+  /// Per-particle cluster memberships, particle-major and compact (for tests): clusters of
+  /// particle p are clusters[offsets[p] .. offsets[p+1]), sorted, with their weights.
+  struct MembershipTable {
+    std::vector<std::uint32_t> offsets, clusters;
+    std::vector<double> weights;
+  };
+  MembershipTable memberships() const;
   /// Green strain magnitude per particle from MLS (computed on call, parallel).
   std::vector<double> strain() const;
   /// MLS deformation gradient per particle (computed on call).
@@ -236,17 +239,20 @@ private:
   void buildClustersFromLayout(const ClusterLayout& layout);
   // outClamps: where to count A_qq clamps (null: the counters), for parallel callers.
   void finishCluster(Cluster& c, const RestLookup& restOf, std::size_t* outClamps = nullptr);
-  // ownerOf(p): the lowest-index non-degenerate cluster holding p (null: scan every cluster).
+  // The part of finishCluster that depends on fit masses (same members, same rest shape).
+  void refreshClusterMasses(Cluster& c, std::size_t* outClamps);
+  // Merges each degenerate candidate into a neighbour (or drops it) and flags it in
+  // outRemoved; compactClusters then removes the flagged ones. ownerOf(p): the lowest-index
+  // non-degenerate cluster holding p (null: scan every cluster).
   std::size_t mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
-                                    std::size_t* outDropped,
+                                    std::vector<std::uint8_t>& outRemoved, std::size_t* outDropped,
                                     const std::function<std::uint32_t(std::uint32_t)>* ownerOf = nullptr,
-                                    std::vector<std::uint8_t>* outRefinished = nullptr,
-                                    std::vector<std::uint8_t>* outRemoved = nullptr);
+                                    std::vector<std::uint8_t>* outRefinished = nullptr);
   void rebuildMemberships();
-  /// Sizes the spare membership arrays that a patch fills (entries in all).
-  void resizeSpareMemberships(std::size_t entries);
-  /// Swaps the filled spares (and @p ioOffsets) in as the memberships.
-  void swapSpareMemberships(std::vector<std::uint32_t>& ioOffsets);
+  /// Sizes the membership arrays to memRows_'s extent.
+  void resizeMemberships();
+  /// Rewrites the memberships back to back when moved rows left too many gaps.
+  void compactMembershipsIfWasteful();
   void patchMemberships(std::int64_t removed, bool appended,
                         const std::vector<std::uint32_t>& renormalise);
   void normaliseParticle(std::size_t p);
@@ -265,9 +271,23 @@ private:
   void updateFitMasses(const std::vector<std::uint8_t>& previousPinned);
 
   void countNewMlsClamps(const std::vector<std::uint32_t>* rows);
-  void patchMembershipsAfterTopology(const std::vector<std::uint32_t>& finalOfOld,
-                                     const std::vector<std::uint8_t>& dirty,
-                                     std::vector<std::uint32_t> redoRows);
+  // applyTopologyChange's parts, in order (solver_topology.cpp)
+  struct ChangeIndex;
+  struct ClusterPass;
+  void checkChange(const TopologyChange& change, ChangeIndex& out);
+  void copyNewParticles(const TopologyChange& change);
+  void updateFitMassesAfter(const TopologyChange& change);
+  void updateNeighbourhoods(const TopologyChange& change);
+  void rebuildTouchedClusters(const TopologyChange& change, const ChangeIndex& index,
+                              ClusterPass& pass);
+  std::vector<std::uint32_t> cellsAfterChange(const Cluster& c, const ChangeIndex& index, bool* outTouched) const;
+  void refinishKeepingRest(Cluster& c, std::size_t* ioClamps);
+  Cluster pieceOf(const Cluster& c, const std::vector<std::uint32_t>& piece, const TopologyChange& change,
+                  const ChangeIndex& index, bool whole, std::size_t* ioClamps);
+  void settleClusters(const ChangeIndex& index, ClusterPass& pass);
+  struct MembershipPatch;
+  void patchMembershipsAfterTopology(MembershipPatch& patch);
+  std::vector<std::uint32_t> compactClusters(const std::vector<std::uint8_t>& remove, bool keepOrder);
 
   const BodyDef* body_;              // not owned; outlives the solver
   std::vector<Material> materials_;  // the solver's copy (setMaterial)
@@ -277,22 +297,19 @@ private:
   std::vector<std::uint8_t> mlsClampCounted_; // MLS rows already counted as clamped
   // Whole-body buffers of applyTopologyChange, kept so that a cut step touches no fresh pages.
   struct TopologyScratch {
-    std::vector<std::uint8_t> removed, changed, maybe;
-    std::vector<std::uint32_t> rowOf, offsets;
-    CellGraphScratch graph;
+    std::vector<std::uint8_t> removed, changed, maybe, massChanged;
+    std::vector<std::uint32_t> rowOf;
   } scratch_;
   MlsModel mls_;
   std::vector<Cluster> clusters_;
-  // particle-major membership CSR, sorted by cluster: entries (cluster, member index)
-  std::vector<std::uint32_t> memOffsets_{0};
+  // particle-major memberships, each row sorted by cluster: entries (cluster, member index)
+  // in the parallel arrays below, at the rows memRows_ gives
+  RowSlots memRows_;
   std::vector<std::uint32_t> memCluster_;
   std::vector<std::uint32_t> memLocal_;
   std::vector<double> memWeight_;
   std::vector<Eigen::Vector3d> memQ_; // rest offset of each membership, particle-major
   std::vector<Pose> poses_;
-  std::vector<std::uint32_t> spareCluster_, spareLocal_; // buffers reused by patchMemberships
-  std::vector<Eigen::Vector3d> spareQ_;
-  std::vector<double> spareWeight_;
 
   std::vector<Eigen::Vector3d> x_, v_, xPrev_, lastGood_;
   std::vector<Eigen::Vector3d> savedX_, savedV_; // state at the start of the step, for a re-run
