@@ -4,7 +4,9 @@
 // simulation that could not be kept stable, 130 / 143 a run stopped by SIGINT / SIGTERM (its
 // report, marked incomplete, is written).
 
+#include <filesystem>
 #include <iostream>
+#include <tuple>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -13,6 +15,7 @@
 #include "incise/scenarios/mesh_job.h"
 #include "incise/scenarios/runner.h"
 #include "incise/scenarios/scenario.h"
+#include "incise/scenarios/sweep.h"
 #include "incise/volumes/inspect.h"
 #include "incise/volumes/volume.h"
 
@@ -50,6 +53,13 @@ int runMesh(incise::scenarios::MeshJob job, const std::string& roi) {
                   (stats["valid"].get<bool>() && stats["closed"].get<bool>() &&
                    stats["manifold"].get<bool>());
   return ok ? 0 : 1;
+}
+
+/// This program's own path, to start sweep runs with.
+std::string selfExecutable() {
+  std::error_code ec;
+  const auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string() : p.string();
 }
 
 std::string scenarioPath(const std::string& given) {
@@ -141,6 +151,34 @@ int main(int argc, char** argv) {
   run->add_flag("--force", runOptions.force, "replace an existing output directory");
   bool quiet = false;
   run->add_flag("--quiet", quiet, "no progress line");
+  run->add_flag("--state", runOptions.writeState, "also write state/ (particles and final surface, read by sweeps)");
+
+  auto* sweep = app.add_subcommand("sweep", "run a scenario over the product of some settings and compare every "
+                                            "run with a reference run (error against run time)");
+  incise::scenarios::SweepSpec sweepSpec;
+  std::vector<std::string> varies, sweepSets;
+  std::string sweepReference, sweepShard, sweepFile;
+  sweep->add_option("SCENARIO", sweepSpec.scenario, "scenario YAML (default: the built-in default)");
+  sweep->add_option("--file", sweepFile, "a sweep file (scenario, set, vary, reference), e.g. assets/sweeps/*.yaml");
+  sweep->add_option("--vary", varies, "KEY=V1,V2,...: a scenario key (as --set takes it) or threads (repeatable)");
+  sweep->add_option("--set", sweepSets, "override a key in every run: KEY=VALUE (repeatable)");
+  sweep->add_option("--reference", sweepReference, "KEY=V,...: the run the others are compared with "
+                                                   "(default: the finest value of each key)");
+  sweep->add_option("--out", sweepSpec.outDir, "output directory")->required();
+  sweep->add_option("--jobs", sweepSpec.jobs, "runs at once")->capture_default_str();
+  sweep->add_option("--shard", sweepShard, "I/N: run every N-th point from I (N alone: the index from "
+                                           "SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX)");
+  sweep->add_flag("--dry-run", sweepSpec.dryRun, "list the runs; run nothing");
+  sweep->add_flag("--force", sweepSpec.force, "replace an earlier sweep's folder");
+  sweep->add_flag("--quiet", quiet, "no progress line");
+
+  auto* merge = app.add_subcommand("sweep-merge", "join the shard folders of one sweep into one sweep");
+  std::vector<std::string> shardDirs;
+  std::string mergeOut;
+  bool mergeForce = false;
+  merge->add_option("SHARDS", shardDirs, "shard folders (every shard of the sweep)")->required();
+  merge->add_option("--out", mergeOut, "output directory")->required();
+  merge->add_flag("--force", mergeForce, "replace an earlier sweep's folder");
 
   try {
     app.parse(argc, argv);
@@ -158,6 +196,27 @@ int main(int argc, char** argv) {
       runOptions.progress = !quiet;
       return runRun(runPath, overrides, runOptions);
     }
+    if (*sweep) {
+      if (!sweepFile.empty()) {
+        incise::scenarios::SweepSpec fromFile = incise::scenarios::readSweepFile(sweepFile);
+        if (!sweepSpec.scenario.empty()) fromFile.scenario = sweepSpec.scenario;
+        fromFile.outDir = sweepSpec.outDir;
+        fromFile.jobs = sweepSpec.jobs;
+        fromFile.dryRun = sweepSpec.dryRun;
+        fromFile.force = sweepSpec.force;
+        sweepSpec = fromFile;
+      }
+      sweepSpec.scenario = scenarioPath(sweepSpec.scenario);
+      for (const auto& v : varies) sweepSpec.axes.push_back(incise::scenarios::parseSweepAxis(v));
+      sweepSpec.overrides.insert(sweepSpec.overrides.end(), sweepSets.begin(), sweepSets.end());
+      if (!sweepReference.empty()) sweepSpec.reference = incise::scenarios::parseSweepReference(sweepReference);
+      if (!sweepShard.empty()) std::tie(sweepSpec.shardIndex, sweepSpec.shardCount) = incise::scenarios::parseShard(sweepShard);
+      sweepSpec.progress = !quiet;
+      sweepSpec.executable = selfExecutable();
+      return incise::scenarios::runSweep(sweepSpec);
+    }
+    if (*merge)
+      return incise::scenarios::mergeSweeps(shardDirs, mergeOut, mergeForce);
     if (*mesh) {
       job.maxVoxels = maxVoxels;
       if (mesh->count("--spacing")) {

@@ -16,17 +16,28 @@ namespace fs = std::filesystem;
 namespace incise::scenarios {
 namespace {
 
-/// True when @p dir is a folder that incise may replace: empty, or holding a run's report.
-bool replaceable(const fs::path& dir) {
+/// True when @p dir is a folder that incise may replace: empty, or holding one of @p markers.
+bool replaceable(const fs::path& dir, const std::vector<std::string>& markers) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec))
     return false;
-  return fs::is_empty(dir, ec) || fs::is_regular_file(dir / "report.json", ec);
+  if (fs::is_empty(dir, ec))
+    return true;
+  for (const auto& m : markers)
+    if (fs::is_regular_file(dir / m, ec)) return true;
+  return false;
+}
+
+std::string joined(const std::vector<std::string>& markers) {
+  std::string s;
+  for (const auto& m : markers) s += (s.empty() ? "" : " or ") + m;
+  return s;
 }
 
 } // namespace
 
-OutputDir::OutputDir(const std::string& outDir, bool force) {
+OutputDir::OutputDir(const std::string& outDir, bool force, const std::vector<std::string>& markers)
+    : markers_(markers) {
   if (outDir.empty())
     throw InputError("run: no output directory given; pass --out DIR");
   out_ = fs::absolute(outDir).lexically_normal();
@@ -39,10 +50,10 @@ OutputDir::OutputDir(const std::string& outDir, bool force) {
     if (!force)
       throw InputError(out_.string() + ": already exists; choose another --out directory or pass "
                        "--force to replace it");
-    if (!replaceable(out_))
+    if (!replaceable(out_, markers))
       throw InputError(out_.string() + ": --force replaces only a folder that holds an earlier "
-                       "run (report.json) or nothing; this one holds other files, so it is left "
-                       "alone. Choose another --out directory");
+                       "run (" + joined(markers) + ") or nothing; this one holds other files, so it "
+                       "is left alone. Choose another --out directory");
   }
   // The highest folder this run creates, removed again if the run fails.
   for (fs::path p = out_.parent_path(); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
@@ -118,7 +129,7 @@ void OutputDir::removeStaleStaging() const {
 void OutputDir::publish() {
   std::error_code ec;
   if (fs::exists(out_, ec)) {
-    if (!replaceable(out_)) {
+    if (!replaceable(out_, markers_)) {
       published_ = true; // keep the staging folder: it holds the finished run
       throw InputError(out_.string() + ": appeared during the run and holds other files; the "
                        "finished run is left in " + stage_.string());

@@ -9,6 +9,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace incise::scenarios {
 
@@ -17,9 +18,11 @@ public:
   /// Checks the destination and creates the staging folder.
   /// @param[in] outDir  the destination as given (relative paths and a trailing slash work)
   /// @param[in] force   replace an existing destination, but only one that holds a report of
-  ///                    an earlier run (report.json) or is empty: never any other folder
+  ///                    an earlier run (one of @p markers) or is empty: never any other folder
+  /// @param[in] markers the files that mark a folder incise wrote (report.json for a run)
   /// @throws InputError naming the folder and the fix
-  OutputDir(const std::string& outDir, bool force);
+  OutputDir(const std::string& outDir, bool force,
+            const std::vector<std::string>& markers = {"report.json"});
   ~OutputDir();
   OutputDir(const OutputDir&) = delete;
   OutputDir& operator=(const OutputDir&) = delete;
@@ -36,6 +39,7 @@ private:
   void lock();
   void removeStaleStaging() const;
 
+  std::vector<std::string> markers_;
   std::filesystem::path out_, stage_, createdTop_, lockPath_;
   int lockFd_ = -1;
   bool published_ = false;

@@ -607,6 +607,25 @@ void writeMeshes(const Scenario& sc, const engine::Simulation& sim, const engine
   engine::writeSurfaceMesh(final, (dir / "surface_final.vtp").string(), scalars);
 }
 
+/// state/: the particles' rest and final positions and the final surface, for sweeps.
+void writeState(const engine::Simulation& sim, const engine::SurfaceMesh& surface, const fs::path& dir) {
+  fs::create_directories(dir);
+  const std::vector<Eigen::Vector3d>& rest = sim.map().body().restPositions;
+  const std::vector<Eigen::Vector3d>& x = sim.positions();
+  writeFileAtomically(dir / "particles.bin", [&](std::ostream& o) {
+    const std::uint64_t n = rest.size();
+    o.write("INCISEST", 8);
+    o.write(reinterpret_cast<const char*>(&n), sizeof n);
+    for (std::size_t p = 0; p < rest.size(); ++p) {
+      const double v[6] = {rest[p].x(), rest[p].y(), rest[p].z(), x[p].x(), x[p].y(), x[p].z()};
+      o.write(reinterpret_cast<const char*>(v), sizeof v);
+    }
+  }, true);
+  engine::SurfaceMesh final = surface;
+  for (std::size_t i = 0; i < final.positions.size(); ++i) final.positions[i] = x[final.vertexParticle[i]];
+  engine::writeSurfaceMesh(final, (dir / "surface_final.ply").string());
+}
+
 void reportState(const engine::Simulation& sim, const LoopOutcome& loop, RunReport& report) {
   const engine::TissueMap& map = sim.map();
   const engine::MapCounts counts = map.counts();
@@ -704,6 +723,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   done.mark(Stage::Score);
   const auto w0 = Clock::now();
   writeMeshes(sc, *sim, surface, out.staging() / "meshes");
+  if (options.writeState) writeState(*sim, surface, out.staging() / "state");
   reportState(*sim, loop, report);
   report.timing.stageMs["report"] = msSince(w0);
   done.mark(Stage::Report);

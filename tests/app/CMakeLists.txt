@@ -1,6 +1,6 @@
 # End-to-end tests of the incise command line (they run the built binary) and of the
 # scenario runner on small scenes.
-incise_add_test(NAME app_test SOURCES main_test.cpp run_test.cpp LIBS incise_base nlohmann_json::nlohmann_json)
+incise_add_test(NAME app_test SOURCES main_test.cpp run_test.cpp sweep_test.cpp LIBS incise_base nlohmann_json::nlohmann_json)
 target_compile_definitions(app_test PRIVATE INCISE_BIN="$<TARGET_FILE:incise>")
 add_dependencies(app_test incise)
 

@@ -9,6 +9,9 @@
 //   meshes/planned.vtp     the planned incision (with a target)
 //   meshes/surface_final.vtp  the tissue boundary at the end (deformed when physics ran)
 //   frames/frame_NNNNN.png with a render section
+//   state/particles.bin    with RunOptions::writeState: every particle's rest and final
+//                          position ("INCISEST", u64 count, then count x 6 float64, mm)
+//   state/surface_final.ply  with writeState: the final surface (binary PLY)
 #pragma once
 
 #include <functional>
@@ -24,6 +27,7 @@ struct RunOptions {
   bool force = false;   ///< replace an existing output directory
   int threads = -1;     ///< worker threads; -1: the scenario's simulation.threads
   bool progress = true; ///< show progress on a terminal (never when CI is set or not a TTY)
+  bool writeState = false; ///< also write state/ (what a sweep compares runs by)
 };
 
 /// What a run ended with.
