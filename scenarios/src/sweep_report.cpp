@@ -61,15 +61,21 @@ std::string plot(const nlohmann::json& sweep) {
   const auto& rows = sweep["rows"];
   std::vector<std::size_t> shown;
   for (std::size_t i = 0; i < rows.size(); ++i)
-    if (!rows[i]["vs_reference"].is_null() && rows[i]["vs_reference"]["surface_mean_mm"].get<double>() > 0 &&
-        rows[i]["cpu_s"].get<double>() > 0)
+    if (!rows[i]["reference"].get<bool>() && !rows[i]["vs_reference"].is_null() &&
+        rows[i]["vs_reference"]["surface_mean_mm"].get<double>() > 1e-9 && rows[i]["cpu_s"].get<double>() > 0)
       shown.push_back(i);
   std::vector<double> xs, ys;
   for (std::size_t i : shown) {
     xs.push_back(rows[i]["cpu_s"].get<double>());
     ys.push_back(rows[i]["vs_reference"]["surface_mean_mm"].get<double>());
   }
-  const LogAxis X = spanOf(xs, 70, 620), Y = spanOf(ys, 340, 20);
+  std::size_t refIndex = 0;
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    if (rows[i]["reference"].get<bool>()) refIndex = i;
+  const double refCpu = rows[refIndex]["cpu_s"].get<double>();
+  std::vector<double> xsAll = xs;
+  if (refCpu > 0) xsAll.push_back(refCpu);
+  const LogAxis X = spanOf(xsAll, 70, 620), Y = spanOf(ys, 340, 20);
   std::ostringstream s;
   s << "<svg width='660' height='390' xmlns='http://www.w3.org/2000/svg' font-family='sans-serif' font-size='11'>"
     << "<rect x='70' y='20' width='550' height='320' fill='none' stroke='#888'/>";
@@ -83,9 +89,9 @@ std::string plot(const nlohmann::json& sweep) {
   // One series per varied key: the runs whose other keys sit at the reference's values.
   const char* colours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"};
   const auto& axes = sweep["spec"]["axes"];
-  std::size_t refIndex = 0;
-  for (std::size_t i = 0; i < rows.size(); ++i)
-    if (rows[i]["reference"].get<bool>()) refIndex = i;
+  if (refCpu > 0)
+    s << "<line x1='" << X(refCpu) << "' x2='" << X(refCpu) << "' y1='20' y2='340' stroke='#555' stroke-dasharray='4 3'/>"
+      << "<text x='" << X(refCpu) - 4 << "' y='334' text-anchor='end' fill='#555'>reference's cost</text>";
   for (std::size_t a = 0; a < axes.size(); ++a) {
     const std::string key = axes[a]["key"].get<std::string>();
     std::string points;
