@@ -151,6 +151,8 @@ int main(int argc, char** argv) {
   run->add_flag("--force", runOptions.force, "replace an existing output directory");
   bool quiet = false;
   run->add_flag("--quiet", quiet, "no progress line");
+  run->add_flag("--ignore-memory-estimate", runOptions.ignoreMemoryEstimate,
+                "run even when the scene's estimated memory exceeds what is available");
   run->add_flag("--state", runOptions.writeState, "also write state/ (particles and final surface, read by sweeps)");
 
   auto* sweep = app.add_subcommand("sweep", "run a scenario over the product of some settings and compare every "
@@ -193,6 +195,9 @@ int main(int argc, char** argv) {
     if (*validate)
       return runValidate(validatePath, overrides);
     if (*run) {
+      if (run->count("--threads") && (runOptions.threads < 0 || runOptions.threads > 4096))
+        throw incise::InputError("--threads " + std::to_string(runOptions.threads) +
+                                 ": give 1 to 4096 worker threads, or 0 for every core");
       runOptions.progress = !quiet;
       return runRun(runPath, overrides, runOptions);
     }

@@ -27,6 +27,7 @@
 #include "incise/scenarios/plan.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/volume.h"
+#include "memory_check.h"
 #include "output_dir.h"
 #include "render_stage.h"
 
@@ -150,6 +151,15 @@ void checkTargetOnSurface(const Scenario& sc, const engine::SurfaceMesh& surface
     report.warnings.push_back(where + ": target.path[" + std::to_string(i) + "] lies " + buf +
                               "; move the point onto the skin");
   }
+}
+
+/// Refuses a scene whose map and solver will not fit in memory (cells estimated as the lattice
+/// samples inside the outer surface).
+void checkSceneFits(const Scenario& sc, const Scene& scene) {
+  const float iso = sc.surfaceIso();
+  std::size_t inside = 0;
+  for (float v : scene.field.values) inside += v >= iso ? 1 : 0;
+  checkRunFits(inside, scene.cellSize, availableMemoryBytes(), sc.sourceName + ": simulation.spacing_mm");
 }
 
 engine::TissueMap meshScene(const Scenario& sc, const Scene& scene, RunReport& report, Executed& done) {
@@ -706,6 +716,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   report.timing.threads = threads;
 
   const Scene scene = prepareScene(sc, plan, report, done);
+  if (!options.ignoreMemoryEstimate) checkSceneFits(sc, scene);
   std::unique_ptr<engine::Simulation> sim = makeSimulation(sc, plan, meshScene(sc, scene, report, done), report);
   std::unique_ptr<RenderStage> renderer;
   if (plan.runs(Stage::Render)) {

@@ -159,7 +159,8 @@ nlohmann::json at(const nlohmann::json& j, const std::vector<std::string>& path)
 }
 
 nlohmann::json cutMsPerStep(const nlohmann::json& r) {
-  const nlohmann::json ms = at(r, {"timing", "stage_ms", "cut"}), steps = at(r, {"timing", "cut_steps"});
+  // The cutter's time over every step it ran (as cut_bench reports it), not only cutting ones.
+  const nlohmann::json ms = at(r, {"timing", "stage_ms", "cut"}), steps = at(r, {"steps_done"});
   if (!ms.is_number() || !steps.is_number() || steps.get<double>() <= 0) return nullptr;
   return ms.get<double>() / steps.get<double>();
 }

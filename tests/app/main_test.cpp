@@ -380,6 +380,29 @@ TEST(RunCommand, MissingOutIsAUsageError) {
   EXPECT_CONTAINS(r.err, "--out");
 }
 
+TEST(RunCommand, ThreadsOutOfRangeAreRefused) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  for (const char* t : {"-1", "5000"}) {
+    const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --threads " + t + " --out " +
+                                 shellQuote((dir / "out").string()),
+                             dir);
+    EXPECT_EQ(r.exitCode, 2) << t;
+    EXPECT_CONTAINS(r.err, "--threads");
+    EXPECT_FALSE(fs::exists(dir / "out"));
+  }
+}
+
+TEST(RunCommand, ASceneThatWillNotFitInMemoryIsRefusedBeforeMeshing) {
+  const fs::path dir = testDir();
+  // The default pad at 0.2 mm: about 1.5e7 cells, some 90 GiB.
+  const auto r = runIncise("run --set simulation.spacing_mm=0.2 --set render=null --out " + shellQuote((dir / "out").string()), dir);
+  EXPECT_EQ(r.exitCode, 2) << r.err;
+  EXPECT_CONTAINS(r.err, "simulation.spacing_mm");
+  EXPECT_CONTAINS(r.err, "GiB");
+  EXPECT_FALSE(fs::exists(dir / "out"));
+}
+
 // ---- the built-in default scenario -----------------------------------------------------------
 
 TEST(DefaultScenario, ValidatesWithoutArguments) {

@@ -28,6 +28,7 @@ struct RunOptions {
   int threads = -1;     ///< worker threads; -1: the scenario's simulation.threads
   bool progress = true; ///< show progress on a terminal (never when CI is set or not a TTY)
   bool writeState = false; ///< also write state/ (what a sweep compares runs by)
+  bool ignoreMemoryEstimate = false; ///< run even when the scene's estimated memory exceeds what is available
 };
 
 /// What a run ended with.
