@@ -1071,14 +1071,16 @@ Scenario validate(const TreeNode& root, const std::string& displayName, const st
     if (const TreeNode* n = c.required(root, "tissues", "", "add tissues: [{name, iso or range}]"))
       readTissues(ctx, *n);
     readSimulation(ctx, root.find("simulation"));
-    if (const TreeNode* n = c.required(root, "instruments", "", "add instruments: [{name, type: scalpel, trajectory}]")) {
-      if (c.isList(*n, "instruments", "a list of instruments")) {
-        if (n->items.empty())
-          c.error(*n, "instruments must list at least one instrument");
-        for (std::size_t i = 0; i < n->items.size(); ++i)
-          readInstrument(ctx, n->items[i], i);
-      }
+    // No instruments is a scene that is only meshed (and simulated): a meshing sweep.
+    const TreeNode* instruments = root.find("instruments");
+    if (instruments && instruments->kind != TreeNode::Kind::Null) {
+      if (c.isList(*instruments, "instruments", "a list of instruments"))
+        for (std::size_t i = 0; i < instruments->items.size(); ++i)
+          readInstrument(ctx, instruments->items[i], i);
     }
+    if (!instruments || instruments->kind == TreeNode::Kind::Null || instruments->items.empty())
+      c.warn(instruments ? *instruments : root, "no instruments: nothing is cut; the run meshes the scene (and simulates it "
+                                                "with a physics section)");
     if (const TreeNode* n = root.find("target"))
       readTarget(ctx, *n);
     else

@@ -167,6 +167,16 @@ TEST(Scenario, ScalpScenarioCropsAroundTheCut) {
   EXPECT_NO_THROW(checkTargetInside(s, bounds));
 }
 
+TEST(Scenario, AScenarioWithoutInstrumentsOnlyMeshesAndSaysSo) {
+  for (const char* edit : {"instruments=null", "instruments=[]"}) {
+    const Scenario s = parse(kBase, {edit, "target=null"});
+    EXPECT_TRUE(s.instruments.empty()) << edit;
+    bool warned = false;
+    for (const auto& w : s.warnings) warned = warned || w.find("no instruments") != std::string::npos;
+    EXPECT_TRUE(warned) << edit;
+  }
+}
+
 TEST(Scenario, UnknownKeySuggestsNearest) {
   const auto errors = errorsOf(withLine(11, "  spcing_mm: 1"));
   ASSERT_EQ(errors.size(), 1u);
