@@ -21,8 +21,13 @@ tissues:
 simulation:
   spacing_mm: 1
   duration: 25
+  # As in default.yaml: 8 substeps of 1 iteration with 12 mm clusters hold the pad within
+  # about a millimetre; 4 iterations of 1 substep with 4 mm clusters let it sink 15-20 mm and
+  # turn a tenth of the fits inside out, which the run reports as implausible (exit 3).
+  substeps: 8
+  iterations: 1
   physics:
-    cluster_radius_mm: 4
+    cluster_radius_mm: 12
     pins:
       - {plane: {point: [0, 0, -23], normal: [0, 0, 1]}, side: negative}
 

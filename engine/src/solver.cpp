@@ -148,7 +148,9 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   lastGood_ = x_;
   pinnedFlag_.assign(np, 0);
   computeDerived();
-  energy0_ = kineticEnergy() + potentialEnergy();
+  fitClusters(); // goals of the rest state: a prestrained body starts with elastic energy
+  counters_.elasticEnergy = elasticEnergy();
+  energy0_ = kineticEnergy() + potentialEnergy() + counters_.elasticEnergy;
   counters_.kineticEnergy = 0.0;
   // The buffers a topology change writes, sized with room for growth and faulted in now.
   const std::size_t nc = body_->cellCount(), nm = memCluster_.size() + memCluster_.size() / 4;
@@ -426,8 +428,13 @@ void Solver::setPinned(const std::vector<std::uint32_t>& particles) {
                         "region against the body)");
   std::vector<std::uint8_t> flag(np, 0);
   for (std::uint32_t p : ids) flag[p] = 1;
+  const double elasticBefore = elasticEnergy();
   pinnedFlag_.swap(flag);
   updateFitMasses(flag);
+  // Pinned particles carry no elastic energy: re-base so the drift does not jump.
+  fitClusters();
+  counters_.elasticEnergy = elasticEnergy();
+  energy0_ += counters_.elasticEnergy - elasticBefore;
   pinned_ = particles; // the caller's order: targets come in it
   pinTarget_.resize(pinned_.size());
   for (std::size_t k = 0; k < pinned_.size(); ++k) pinTarget_[k] = x_[pinned_[k]];
@@ -698,6 +705,8 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
       applyGoals();
     }
     counters_.invertedClusters += inverted;
+    counters_.clusterFits += clusters_.size() * static_cast<std::size_t>(options_.iterations);
+    counters_.particleSubsteps += np;
     const double invH = 1.0 / h;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
       for (std::size_t p = r.begin(); p != r.end(); ++p) v_[p] = (x_[p] - xPrev_[p]) * invH;
@@ -817,9 +826,12 @@ void Solver::step() {
   time_ += options_.dt;
   ++stepIndex_;
   counters_.plasticStageRan = anyPlastic_;
+  // Before reclustering changes the clusters: the poses are those of the step's last fit.
+  counters_.elasticEnergy = elasticEnergy();
   advanceReclustering();
   counters_.kineticEnergy = kineticEnergy();
-  counters_.energyDrift = counters_.kineticEnergy + potentialEnergy() - energy0_;
+  counters_.energyDrift =
+      counters_.kineticEnergy + potentialEnergy() + counters_.elasticEnergy - energy0_;
   const double maxSpeed = blockReduce<double>(
       np, 4096,
       [&](std::size_t b, std::size_t e) {
@@ -840,6 +852,29 @@ double Solver::kineticEnergy() const {
                      return s;
                    },
                    [](double a, double b) { return a + b; });
+}
+
+double Solver::elasticEnergy() const {
+  if (poses_.size() != clusters_.size()) return 0.0;
+  const double h = options_.dt / options_.substeps;
+  return 0.5 / (h * h) *
+         blockReduce<double>(
+             x_.size(), 4096,
+             [&](std::size_t b, std::size_t e) {
+               double s = 0.0;
+               for (std::size_t p = b; p < e; ++p) {
+                 if (pinnedFlag_[p]) continue;
+                 double sp = 0.0;
+                 for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
+                   const Pose& c = poses_[memCluster_[m]];
+                   if (c.alpha == 0.0) continue;
+                   sp += memWeight_[m] * c.alpha * (c.T * memQ_[m] + c.xc - x_[p]).squaredNorm();
+                 }
+                 s += body_->masses[p] * sp;
+               }
+               return s;
+             },
+             [](double a, double b) { return a + b; });
 }
 
 double Solver::potentialEnergy() const {

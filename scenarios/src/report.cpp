@@ -26,19 +26,33 @@ json toJson(const StabilitySection& s) {
   const engine::StabilityCounters& c = s.counters;
   json j = {{"nan_count", c.nanCount},
             {"inverted_clusters", c.invertedClusters},
+            {"cluster_fits", c.clusterFits},
             {"degenerate_clusters", c.degenerateClusters},
             {"pseudo_inverse_clamps", c.pseudoInverseClamps},
             {"speed_limit_hits", c.speedLimitHits},
+            {"particle_substeps", c.particleSubsteps},
             {"max_speed_mm_s", num(c.maxSpeed)},
             {"kinetic_energy_g_mm2_s2", num(c.kineticEnergy)},
+            {"elastic_energy_g_mm2_s2", num(c.elasticEnergy)},
             {"energy_drift_g_mm2_s2", num(c.energyDrift)},
             {"steps_rerun", c.stepsRerun},
             {"reclusterings", c.reclusterings},
             {"clusters", s.clusters},
             {"memberships", s.memberships},
             {"plastic_stage_ran", c.plasticStageRan}};
-  if (s.stopped)
+  if (s.stopped) {
     j["stopped"] = {{"step", s.stopped->step}, {"reason", s.stopped->reason}};
+    if (!s.stopped->check.empty()) {
+      j["stopped"]["check"] = s.stopped->check;
+      j["stopped"]["value"] = num(s.stopped->value);
+      j["stopped"]["limit"] = s.stopped->limit;
+      j["stopped"]["fix"] = s.stopped->fix;
+    }
+  }
+  json checks = json::object();
+  for (const StabilitySection::Check& k : s.plausibility)
+    checks[k.name] = {{"value", num(k.value)}, {"limit", k.limit}, {"step", k.step}};
+  j["plausibility"] = checks;
   return j;
 }
 
@@ -116,9 +130,10 @@ json toJson(const RunReport& r) {
   json j;
   j["schema_version"] = kReportSchemaVersion;
   j["complete"] = r.completeness.complete;
+  j["stable"] = r.completeness.stable;
   j["steps_planned"] = r.completeness.stepsPlanned;
   j["steps_done"] = r.completeness.stepsDone;
-  if (!r.completeness.complete) {
+  if (r.completeness.stopSignal != 0) {
     j["stopped_by"] = r.completeness.stopSignal == 2 ? "SIGINT" : "SIGTERM";
   }
   j["scenario"] = {{"name", r.scenario.name},

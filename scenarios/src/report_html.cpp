@@ -183,9 +183,15 @@ std::string headlineCards(const RunReport& r) {
   card("simulator error (HD95)", fid ? std::optional<double>(fid->hd95Mm) : std::nullopt, "mm");
   card("run time", r.timing.wallS, "s");
   o << "</div>";
-  if (!r.completeness.complete)
+  if (!r.completeness.stable) {
+    const auto& stop = r.stability ? r.stability->stopped : std::nullopt;
+    o << "<p class='bad'><b>Unstable run</b>: the physics stopped after step " << r.completeness.stepsDone
+      << " of " << r.completeness.stepsPlanned << (stop ? ": " + esc(stop->reason) : std::string())
+      << ". The figures cover the steps done and are not to be trusted.</p>";
+  } else if (!r.completeness.complete) {
     o << "<p class='bad'><b>Incomplete run</b>: stopped by a signal after step " << r.completeness.stepsDone
       << " of " << r.completeness.stepsPlanned << "; the figures cover the steps done.</p>";
+  }
   if (acc && acc->noGo.touched)
     o << "<p class='bad'><b>A no-go structure was cut</b> (" << fmt(acc->noGo.areaMm2, 3, "mm&sup2;")
       << ", first at " << fmt(acc->noGo.firstTimeS, 3, "s") << "): the score is capped at 40.</p>";
@@ -286,10 +292,13 @@ std::string stateTables(const RunReport& r) {
       << row("pseudo-inverse clamps", fmt(c.pseudoInverseClamps))
       << row("speed-limit hits", flag(c.speedLimitHits)) << row("max speed", fmt(c.maxSpeed, 4, "mm/s"))
       << row("kinetic energy", fmt(c.kineticEnergy, 4, "g mm&sup2;/s&sup2;"))
+      << row("elastic energy", fmt(c.elasticEnergy, 4, "g mm&sup2;/s&sup2;"))
       << row("energy drift", fmt(c.energyDrift, 4, "g mm&sup2;/s&sup2;"))
       << row("steps re-run", flag(c.stepsRerun)) << row("reclusterings", fmt(c.reclusterings))
       << row("clusters", fmt(st->clusters)) << row("memberships", fmt(st->memberships))
       << row("plastic stage ran", fmt(c.plasticStageRan));
+    for (const StabilitySection::Check& k : st->plausibility)
+      o << row("peak " + k.name, fmt(k.value, 3, "") + " (limit " + fmt(k.limit, 3, "") + ", step " + fmt(k.step) + ")");
     if (st->stopped)
       o << row("stopped at step", fmt(st->stopped->step) + ": " + esc(st->stopped->reason));
   } else {

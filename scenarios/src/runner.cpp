@@ -22,6 +22,7 @@
 #include "incise/base/error.h"
 #include "incise/base/stopwatch.h"
 #include "incise/engine/mesh_io.h"
+#include "incise/engine/plausibility.h"
 #include "incise/engine/simulation.h"
 #include "incise/scenarios/field_view.h"
 #include "incise/scenarios/plan.h"
@@ -250,7 +251,9 @@ std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const Sta
 
 /// What the loop learnt that later parts need.
 struct LoopOutcome {
-  std::string unstable;                     ///< why the solver gave up, if it did
+  std::string unstable;                     ///< why the solver gave up or the physics failed a check
+  std::optional<engine::PlausibilityValue> implausible; ///< the check that failed, if one did
+  std::vector<engine::PlausibilityValue> plausibility;  ///< each check's peak over the run
   double firstContact = -1;                 ///< s, first step the blade changed or entered a cell
   std::map<int, double> noGoFirst;          ///< tissue -> first time a cut touched it, s
   std::vector<std::pair<int, double>> frameTimes; ///< frame index, time
@@ -340,6 +343,10 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   const int steps = sc.simulation.steps;
   TimingSection& timing = report.timing;
   double cutMs = 0, physicsMs = 0;
+  // Checked after every step: the solver's safety nets keep values finite, not plausible.
+  std::optional<engine::PlausibilityMonitor> monitor;
+  if (sim.solver())
+    monitor.emplace(*sim.solver());
   for (int s = 0; s < steps && out.unstable.empty() && !StopSignals::received(); ++s) {
     const auto s0 = Clock::now();
     const double ta = s * dt, tb = (s + 1) * dt;
@@ -363,6 +370,11 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
             out.noGoFirst[tissueOf[c]] = tb;
     }
     out.unstable = r.unstable;
+    if (monitor && out.unstable.empty())
+      if (const auto failure = monitor->check(*sim.solver())) {
+        out.unstable = failure->message;
+        out.implausible = failure->value;
+      }
     timing.stepMs.push_back(msSince(s0));
     timing.stepCut.push_back(r.cut.topologyChanged() ? 1 : 0);
     if (frames && out.unstable.empty() && ((s + 1) % sc.render->everySteps == 0 || s + 1 == steps))
@@ -384,6 +396,16 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   }
   report.completeness.stepsPlanned = std::size_t(steps);
   report.completeness.stepsDone = timing.stepMs.size();
+  if (!out.unstable.empty()) {
+    report.completeness.complete = false;
+    report.completeness.stable = false;
+  }
+  if (monitor) {
+    out.plausibility.assign(monitor->peaks().begin(), monitor->peaks().end());
+    if (out.unstable.empty())
+      for (const std::string& w : monitor->nearMisses())
+        report.warnings.push_back(w);
+  }
   if (cutting) {
     timing.stageMs["cut"] = cutMs;
     done.mark(Stage::Cut);
@@ -624,8 +646,18 @@ void reportState(const engine::Simulation& sim, const LoopOutcome& loop, RunRepo
     s.counters = solver->counters();
     s.clusters = solver->clusterCount();
     s.memberships = solver->membershipCount();
-    if (!loop.unstable.empty())
-      s.stopped = StabilitySection::Stopped{solver->stepIndex(), loop.unstable};
+    for (const engine::PlausibilityValue& p : loop.plausibility)
+      s.plausibility.push_back({engine::plausibilityCheckName(p.check), p.value, p.limit, p.step});
+    if (!loop.unstable.empty()) {
+      StabilitySection::Stopped stop{solver->stepIndex(), loop.unstable, {}, 0.0, 0.0, {}};
+      if (loop.implausible) {
+        stop.check = engine::plausibilityCheckName(loop.implausible->check);
+        stop.value = loop.implausible->value;
+        stop.limit = loop.implausible->limit;
+        stop.fix = engine::plausibilityCheckFix(loop.implausible->check);
+      }
+      s.stopped = stop;
+    }
     report.stability = s;
   }
 }

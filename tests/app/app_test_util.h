@@ -4,6 +4,8 @@
 
 #include <sys/wait.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -114,6 +116,10 @@ struct SlabCut {
   double dt = 0.1;             ///< s
   int steps = 10;              ///< simulation steps
   bool physics = false;        ///< add a simulation.physics section (bottom pinned)
+  /// Substep length with physics, s: one goal pass per substep holds the slab only while
+  /// gravity's pull per substep (g h^2) is small against the cell size; longer substeps sag
+  /// it beyond its size, which the run reports as implausible (exit 3).
+  double substepS = 1.0 / 480.0;
   bool target = true;          ///< add the planned incision along the cut
   std::string mode = "split";  ///< cut.mode
   double bladeLength = 20;     ///< mm
@@ -128,7 +134,8 @@ struct SlabCut {
       << "simulation:\n  spacing_mm: " << spacing << "\n  dt: " << dt << "\n  steps: " << steps
       << "\n  gravity: [0, 0, -9810]\n";
     if (physics)
-      y << "  physics:\n    cluster_radius_mm: " << 2 * spacing
+      y << "  substeps: " << std::max(1, int(std::ceil(dt / substepS - 1e-9))) << "\n  iterations: 1\n"
+        << "  physics:\n    cluster_radius_mm: " << 2 * spacing
         << "\n    pins:\n      - {plane: {point: [0, 0, " << -top + spacing
         << "], normal: [0, 0, 1]}, side: negative}\n";
     y << "instruments:\n  - name: scalpel\n    blade: {length_mm: " << bladeLength << "}\n"

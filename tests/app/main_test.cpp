@@ -415,7 +415,10 @@ namespace {
 std::string longScenario() {
   std::string s = kSmallScenario;
   const std::string steps = "  steps: 2\n";
-  s.replace(s.find(steps), steps.size(), "  steps: 5000000\n  physics: {cluster_radius_mm: 4}\n");
+  // No gravity: nothing holds the slab, and a fall would reach the solver's speed limit
+  // (implausible physics, exit 3) long before the signal.
+  s.replace(s.find(steps), steps.size(),
+            "  steps: 5000000\n  gravity: [0, 0, 0]\n  physics: {cluster_radius_mm: 4}\n");
   return s;
 }
 
@@ -547,7 +550,7 @@ TEST(RunCommand, ACutThroughPinnedTissueRuns) {
   std::string s = kSmallScenario;
   const std::string steps = "  steps: 2\n";
   s.replace(s.find(steps), steps.size(),
-            "  steps: 5\n  physics:\n    cluster_radius_mm: 4\n    pins:\n"
+            "  steps: 5\n  substeps: 48\n  iterations: 1\n  physics:\n    cluster_radius_mm: 4\n    pins:\n"
             "      - {box: [-3, -20, -20, 3, 20, 20]}\n");
   s += "        - {t: 0.4, tip: [0, 12, 3]}\n"; // then along +y through the pinned band
   writeText(dir / "s.yaml", s);

@@ -33,6 +33,8 @@ simulation:
   spacing_mm: 2
   dt: 0.05
   steps: 4
+  substeps: 24
+  iterations: 1
   physics:
     pins:
       - {plane: {point: [0, 0, -3], normal: [0, 0, 1]}, side: negative}

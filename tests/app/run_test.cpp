@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 #include <set>
 
 #include "app_test_util.h"
@@ -140,6 +141,83 @@ TEST(RunDeterminism, ThreadCountDoesNotChangeTheReport) {
   EXPECT_EQ(a["topology"], b["topology"]);
   EXPECT_EQ(a["stability"], b["stability"]);
   EXPECT_EQ(a, b) << nlohmann::json::diff(a, b).dump(1);
+}
+
+// ---- plausibility ----------------------------------------------------------------------------
+
+/// Runs the physics slab with @p extra and checks that exit code and report agree: exit 0 with
+/// a complete, stable report whose every plausibility peak is within its limit, or exit 3 with
+/// a published report marked unstable that names the step, the check, its value over its limit
+/// and the setting to change. @return the exit code
+int runAndCheckPlausibility(const fs::path& dir, const SlabCut& cut, const std::string& name,
+                            const std::string& extra) {
+  const fs::path out = dir / name;
+  const auto r = runIncise("run " + shellQuote(cut.write(dir / (name + ".yaml")).string()) + " --out " +
+                               shellQuote(out.string()) + " " + extra,
+                           dir);
+  EXPECT_TRUE(r.exitCode == 0 || r.exitCode == 3) << name << ": " << r.exitCode << " " << r.err;
+  if (!fs::is_regular_file(out / "report.json")) {
+    ADD_FAILURE() << name << ": no report";
+    return r.exitCode;
+  }
+  const auto report = readJson(out / "report.json");
+  const auto& st = report["stability"];
+  std::cout << "[" << name << "] exit " << r.exitCode << ", steps " << report["steps_done"]
+            << ", plausibility " << st["plausibility"].dump() << ", inverted " << st["inverted_clusters"]
+            << " of " << st["cluster_fits"] << " fits, speed hits " << st["speed_limit_hits"] << "\n";
+  EXPECT_EQ(st["plausibility"].size(), 4u) << name;
+  if (r.exitCode == 0) {
+    EXPECT_TRUE(report["complete"].get<bool>()) << name;
+    EXPECT_TRUE(report["stable"].get<bool>()) << name;
+    for (const auto& [check, v] : st["plausibility"].items())
+      EXPECT_LE(v["value"].get<double>(), v["limit"].get<double>()) << name << ": " << check;
+  } else {
+    EXPECT_FALSE(report["complete"].get<bool>()) << name;
+    EXPECT_FALSE(report["stable"].get<bool>()) << name;
+    EXPECT_LT(report["steps_done"].get<int>(), report["steps_planned"].get<int>()) << name;
+    const auto& stop = st["stopped"];
+    EXPECT_TRUE(st["plausibility"].contains(stop["check"].get<std::string>())) << stop;
+    EXPECT_GT(stop["value"].get<double>(), stop["limit"].get<double>()) << stop;
+    EXPECT_EQ(stop["step"], report["steps_done"]) << stop;
+    EXPECT_NE(stop["fix"].get<std::string>().find("simulation."), std::string::npos) << stop;
+    EXPECT_NE(r.err.find(stop["check"].get<std::string>()), std::string::npos) << r.err;
+  }
+  return r.exitCode;
+}
+
+SlabCut physicsSlab() {
+  SlabCut cut;
+  cut.physics = true;
+  cut.steps = 10;
+  cut.dt = 0.05;
+  cut.times = {0, 0.1, 0.4, 0.5};
+  return cut;
+}
+
+TEST(RunPlausibility, HeldSlabRunsStableAndPlausible) {
+  const fs::path dir = testDir();
+  EXPECT_EQ(runAndCheckPlausibility(dir, physicsSlab(), "held", ""), 0);
+}
+
+TEST(RunPlausibility, OneSubstepOfALongStepEndsWithExit3) {
+  const fs::path dir = testDir();
+  SlabCut cut = physicsSlab();
+  cut.dt = 0.1;
+  cut.substepS = 0.1; // one substep of 0.1 s: the slab sinks far beyond its size
+  EXPECT_EQ(runAndCheckPlausibility(dir, cut, "dt0.1", ""), 3);
+}
+
+TEST(RunPlausibility, HundredfoldGravityEndsWithExit3) {
+  const fs::path dir = testDir();
+  SlabCut cut = physicsSlab();
+  cut.dt = 0.1;
+  EXPECT_EQ(runAndCheckPlausibility(dir, cut, "g100", "--set 'simulation.gravity=[0, 0, -981000]'"), 3);
+}
+
+TEST(RunPlausibility, LargePlasticLimitEndsStableOrWithExit3) {
+  const fs::path dir = testDir();
+  runAndCheckPlausibility(dir, physicsSlab(), "plastic",
+                          "--set 'tissues[0].material.plasticity={yield: 0, creep: 1, max: 1.5}'");
 }
 
 // ---- step size -----------------------------------------------------------------------------

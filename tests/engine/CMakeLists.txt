@@ -8,3 +8,4 @@ incise_add_test(NAME stability_test SOURCES stability_test.cpp LIBS incise_engin
 incise_add_test(NAME cutter_test SOURCES cutter_test.cpp LIBS incise_engine)
 incise_add_test(NAME solver_topology_test SOURCES solver_topology_test.cpp LIBS incise_engine)
 incise_add_test(NAME simulation_test SOURCES simulation_test.cpp LIBS incise_engine)
+incise_add_test(NAME plausibility_test SOURCES plausibility_test.cpp LIBS incise_engine)

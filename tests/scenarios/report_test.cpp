@@ -21,7 +21,7 @@ RunReport sampleReport() {
   r.topology.massInitialG = 1.0;
   StabilitySection st;
   st.counters.invertedClusters = 3;
-  st.stopped = StabilitySection::Stopped{7, "NaN"};
+  st.stopped = StabilitySection::Stopped{7, "NaN", "", 0.0, 0.0, ""};
   r.stability = st;
   r.stages = {{"read", true, ""}, {"render", false, "no render section"}};
   r.timing.stepMs = {1, 2, 3, 100, 4};
@@ -47,6 +47,8 @@ TEST(RunReport, JsonHoldsEverySectionUnderItsDocumentedKeys) {
   EXPECT_DOUBLE_EQ(j["topology"]["mass_relative_change"].get<double>(), 1.0);
   EXPECT_EQ(j["stability"]["inverted_clusters"], 3);
   EXPECT_EQ(j["stability"]["stopped"]["step"], 7);
+  EXPECT_FALSE(j["stability"]["stopped"].contains("check")); // the solver gave up: no check
+  EXPECT_TRUE(j["stable"].get<bool>());
   EXPECT_FALSE(j.contains("render"));
   EXPECT_FALSE(j.contains("excision"));
   ASSERT_EQ(j["stages"].size(), 2u);
@@ -81,6 +83,30 @@ TEST(StepTimeStats, EmptyTimingGivesZeros) {
   const StepTimeStats s = stepTimeStats(TimingSection{});
   EXPECT_EQ(s.cutSteps + s.plainSteps, 0u);
   EXPECT_EQ(s.p99, 0.0);
+}
+
+TEST(RunReport, AnImplausibleRunIsMarkedUnstableWithItsCheck) {
+  RunReport r = sampleReport();
+  r.completeness.complete = false;
+  r.completeness.stable = false;
+  r.stability->stopped = StabilitySection::Stopped{7, "implausible physics after step 7", "displacement",
+                                                   0.8, 0.5, "lower simulation.dt"};
+  r.stability->plausibility = {{"displacement", 0.8, 0.5, 7}, {"inverted_share", 0.01, 0.05, 3}};
+  const nlohmann::json j = toJson(r);
+  EXPECT_FALSE(j["complete"].get<bool>());
+  EXPECT_FALSE(j["stable"].get<bool>());
+  EXPECT_FALSE(j.contains("stopped_by")); // no signal
+  const auto& stop = j["stability"]["stopped"];
+  EXPECT_EQ(stop["check"], "displacement");
+  EXPECT_DOUBLE_EQ(stop["value"].get<double>(), 0.8);
+  EXPECT_DOUBLE_EQ(stop["limit"].get<double>(), 0.5);
+  EXPECT_EQ(stop["fix"], "lower simulation.dt");
+  EXPECT_DOUBLE_EQ(j["stability"]["plausibility"]["inverted_share"]["limit"].get<double>(), 0.05);
+  EXPECT_EQ(j["stability"]["plausibility"]["displacement"]["step"], 7);
+  const std::string html = reportHtml(r, "/nonexistent");
+  EXPECT_NE(html.find("Unstable run"), std::string::npos);
+  EXPECT_NE(html.find("implausible physics after step 7"), std::string::npos);
+  EXPECT_EQ(html.find("Incomplete run"), std::string::npos);
 }
 
 TEST(ReportHtml, ShowsTheStructsFiguresAndEscapesText) {

@@ -52,14 +52,21 @@ struct TopologyStats {
 struct StabilityCounters {
   std::size_t nanCount = 0;           ///< particles found non-finite and reset to their last good position
   std::size_t invertedClusters = 0;   ///< cluster fits with det F < 0 (reflection fixed), summed over passes
+  std::size_t clusterFits = 0;        ///< cluster fits done, summed over passes (the share's denominator)
   std::size_t degenerateClusters = 0; ///< clusters/pieces that could not define a rotation (merged, dropped or fitted by pseudo-inverse)
   std::size_t pseudoInverseClamps = 0;///< eigenvalues clamped in cluster A_qq and MLS moment pseudo-inverses
   std::size_t speedLimitHits = 0;     ///< particle substeps whose speed was clamped to the limit
+  std::size_t particleSubsteps = 0;   ///< particle substeps done (the speed-limit share's denominator)
   std::size_t stepsRerun = 0;         ///< steps re-run with half dt after too many NaNs
   std::size_t reclusterings = 0;      ///< clusters replaced by reclustering
   double maxSpeed = 0.0;              ///< largest particle speed seen at the end of a step, mm/s
   double kineticEnergy = 0.0;         ///< at the end of the last step, g mm^2/s^2 (1e-9 J)
-  double energyDrift = 0.0;           ///< (kinetic + gravitational) now minus at construction, g mm^2/s^2; pins and cuts do work
+  /// Shape-matching energy at the end of the last step, g mm^2/s^2: the sum over unpinned
+  /// particles and their clusters of w alpha m |g - x|^2 / (2 h^2) (w the partition weight,
+  /// alpha the stiffness, g the goal of the step's last fit, h the substep length): the
+  /// energy of the springs alpha m / h^2 that one goal projection per substep amounts to.
+  double elasticEnergy = 0.0;
+  double energyDrift = 0.0;           ///< (kinetic + gravitational + elastic) now minus at construction, g mm^2/s^2; pins and cuts do work
   bool plasticStageRan = false;       ///< whether the last step ran the plasticity stage
 };
 
@@ -261,6 +268,8 @@ private:
   void startRecluster(std::size_t c);
   double potentialEnergy() const;
   double kineticEnergy() const;
+  /// StabilityCounters::elasticEnergy of the current positions against the last fit's goals.
+  double elasticEnergy() const;
   void computeDerived();
   void updateFitMasses(const std::vector<std::uint8_t>& previousPinned);
 

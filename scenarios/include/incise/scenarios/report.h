@@ -81,8 +81,20 @@ struct StabilitySection {
   struct Stopped {
     std::size_t step = 0;
     std::string reason;
+    std::string check;  ///< the plausibility check that failed ("" when the solver gave up)
+    double value = 0;   ///< its value (dimensionless, see engine/plausibility.h)
+    double limit = 0;   ///< its limit
+    std::string fix;    ///< the settings to change
   };
-  std::optional<Stopped> stopped; ///< set when the run stopped because the solver gave up
+  std::optional<Stopped> stopped; ///< set when the solver gave up or the physics failed a check
+  /// One plausibility check's largest value over the run.
+  struct Check {
+    std::string name;       ///< "displacement", "inverted_share", "speed_limit_share", "energy_gain"
+    double value = 0;       ///< dimensionless
+    double limit = 0;       ///< above it the run stops (exit 3)
+    std::size_t step = 0;   ///< the step it was reached at
+  };
+  std::vector<Check> plausibility; ///< every check, in evaluation order
 };
 
 struct KeyFrame {
@@ -121,7 +133,8 @@ StepTimeStats stepTimeStats(const TimingSection& timing);
 
 /// Whether the run did every step it planned.
 struct Completeness {
-  bool complete = true;        ///< false when a signal stopped the run early
+  bool complete = true;        ///< false when a signal or implausible physics stopped the run early
+  bool stable = true;          ///< false when the solver gave up or the physics failed a check (exit 3)
   std::size_t stepsDone = 0;   ///< steps simulated
   std::size_t stepsPlanned = 0;
   int stopSignal = 0;          ///< SIGINT (2) or SIGTERM (15) when stopped early
