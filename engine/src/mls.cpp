@@ -5,6 +5,7 @@
 #include <limits>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -30,14 +31,17 @@ Eigen::Matrix3d pseudoInverseSymmetric(const Eigen::Matrix3d& a, double ratio, i
 namespace {
 
 /// One particle's MLS row: sorts its neighbours (so sums run in a fixed order whatever the
-/// edge order), then the weighted offsets, the moment's pseudo-inverse and null projector.
+/// edge order), then the weighted offsets, the moment's pseudo-inverse and its eigenframe.
+/// @param[out] outFrame  a rotation whose first @p outRank columns span the neighbourhood
+/// @param[out] outRank   eigenvalues kept by the clamp (3: full rank)
 /// @return whether the moment needed a clamp
 bool computeRow(const BodyDef& body, const MlsOptions& options, std::size_t i, std::uint32_t* nb,
                 std::uint32_t* nbEnd, Eigen::Vector3d* outWeightedU, Eigen::Matrix3d& outInv,
-                Eigen::Matrix3d& outNull) {
+                Eigen::Matrix3d& outFrame, std::uint8_t& outRank) {
   std::sort(nb, nbEnd);
   outInv.setZero();
-  outNull.setZero();
+  outFrame.setIdentity();
+  outRank = 0;
   double hmax = 0.0;
   for (const std::uint32_t* t = nb; t != nbEnd; ++t)
     hmax = std::max(hmax, (body.restPositions[*t] - body.restPositions[i]).norm());
@@ -53,8 +57,35 @@ bool computeRow(const BodyDef& body, const MlsOptions& options, std::size_t i, s
   if (nb == nbEnd) return false;
   int clamped = 0;
   outInv = pseudoInverseSymmetric(a, options.clampRatio, &clamped);
-  if (clamped > 0) outNull = Eigen::Matrix3d::Identity() - a * outInv;
+  outRank = static_cast<std::uint8_t>(3 - clamped);
+  if (clamped > 0) {
+    // Eigenvectors by decreasing eigenvalue: the kept (spanned) directions come first.
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(a);
+    for (int k = 0; k < 3; ++k) outFrame.col(k) = es.eigenvectors().col(2 - k);
+    if (outFrame.determinant() < 0.0) outFrame.col(2) *= -1.0;
+  }
   return clamped > 0;
+}
+
+/// F of a particle whose neighbours span only @p rank directions (the first columns of
+/// @p frame): @p spanned maps those directions and is zero on the others. The unseen directions
+/// are completed so that a rigid motion gives a rotation: across a plane, the unit normal of
+/// the mapped plane; across a line, the rotation that takes the line to its image.
+Eigen::Matrix3d completeGradient(const Eigen::Matrix3d& spanned, const Eigen::Matrix3d& frame, int rank) {
+  if (rank >= 3) return spanned;
+  if (rank == 0) return Eigen::Matrix3d::Identity();
+  const Eigen::Vector3d a = spanned * frame.col(0);
+  if (rank == 2) {
+    const Eigen::Vector3d c = a.cross(spanned * frame.col(1));
+    const double len = c.norm();
+    const Eigen::Vector3d image = len > 0.0 ? Eigen::Vector3d(c / len) : Eigen::Vector3d(frame.col(2));
+    return spanned + image * frame.col(2).transpose();
+  }
+  const double len = a.norm();
+  const Eigen::Matrix3d r =
+      len > 0.0 ? Eigen::Quaterniond::FromTwoVectors(frame.col(0), a / len).toRotationMatrix()
+                : Eigen::Matrix3d::Identity();
+  return spanned + r * (Eigen::Matrix3d::Identity() - frame.col(0) * frame.col(0).transpose());
 }
 
 } // namespace
@@ -77,15 +108,17 @@ MlsModel::MlsModel(const BodyDef& body, const MlsOptions& options) : options_(op
   weightedU_.assign(neighbours_.size(), Eigen::Vector3d::Zero());
   // Room for the particles cuts will add (update() appends rows).
   invMoment_.reserve(np + np / 4 + 64);
-  nullProjector_.reserve(np + np / 4 + 64);
+  frame_.reserve(np + np / 4 + 64);
+  rank_.reserve(np + np / 4 + 64);
   invMoment_.assign(np, Eigen::Matrix3d::Zero());
-  nullProjector_.assign(np, Eigen::Matrix3d::Zero());
+  frame_.assign(np, Eigen::Matrix3d::Identity());
+  rank_.assign(np, 0);
   clampedFlag_.assign(np, 0);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 512), [&](const auto& range) {
     for (std::size_t i = range.begin(); i != range.end(); ++i)
       clampedFlag_[i] = computeRow(body, options_, i, neighbours_.data() + offsets_[i],
                                    neighbours_.data() + offsets_[i + 1], weightedU_.data() + offsets_[i],
-                                   invMoment_[i], nullProjector_[i]);
+                                   invMoment_[i], frame_[i], rank_[i]);
   });
   for (std::uint8_t f : clampedFlag_) clamped_ += f;
   const std::size_t slack = np / 4 + 64;
@@ -111,7 +144,8 @@ void MlsModel::update(const BodyDef& body, const std::vector<std::uint32_t>& par
     if (rowOf[e[1]] != std::numeric_limits<std::uint32_t>::max()) rows[rowOf[e[1]]].push_back(e[0]);
   }
   invMoment_.resize(np, Eigen::Matrix3d::Zero());
-  nullProjector_.resize(np, Eigen::Matrix3d::Zero());
+  frame_.resize(np, Eigen::Matrix3d::Identity());
+  rank_.resize(np, 0);
   clampedFlag_.resize(np, 0);
   std::vector<std::vector<Eigen::Vector3d>> rowU(particles.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, particles.size(), 64), [&](const auto& range) {
@@ -119,7 +153,7 @@ void MlsModel::update(const BodyDef& body, const std::vector<std::uint32_t>& par
       const std::uint32_t i = particles[k];
       rowU[k].assign(rows[k].size(), Eigen::Vector3d::Zero());
       clampedFlag_[i] = computeRow(body, options_, i, rows[k].data(), rows[k].data() + rows[k].size(),
-                                   rowU[k].data(), invMoment_[i], nullProjector_[i]);
+                                   rowU[k].data(), invMoment_[i], frame_[i], rank_[i]);
     }
   });
   spareOffsets_[1] = offsets_;
@@ -142,9 +176,10 @@ void MlsModel::deformationGradients(const std::vector<Eigen::Vector3d>& position
       Eigen::Matrix3d b = Eigen::Matrix3d::Zero();
       for (std::uint32_t t = offsets_[i]; t < offsets_[i + 1]; ++t)
         b += (positions[neighbours_[t]] - positions[i]) * weightedU_[t].transpose();
-      // A rank-deficient moment leaves F without its missing directions; they map as the
-      // identity so a particle with coplanar neighbours does not read as crushed flat.
-      outF[i] = b * invMoment_[i] + nullProjector_[i];
+      // A rank-deficient moment leaves F without its missing directions; they are completed
+      // as a rotation, so a particle with coplanar neighbours does not read as crushed flat
+      // and a rigid motion reads as no strain.
+      outF[i] = completeGradient(b * invMoment_[i], frame_[i], rank_[i]);
     }
   });
 }

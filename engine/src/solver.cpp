@@ -890,14 +890,54 @@ double Solver::potentialEnergy() const {
 }
 
 std::vector<double> Solver::strain() const {
-  std::vector<double> out;
-  mls_.greenStrain(x_, out);
+  const std::vector<Eigen::Matrix3d> f = deformationGradients();
+  std::vector<double> out(f.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, f.size(), 2048), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p)
+      out[p] = (0.5 * (f[p].transpose() * f[p] - Eigen::Matrix3d::Identity())).norm();
+  });
   return out;
 }
 
 std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
+  // Each cluster's affine fit of the current positions, F_c = A_pq A_qq^-1, maps the
+  // prestrained offsets q = (1 - prestrain) (r - c); times (1 - prestrain) it maps the rest
+  // offsets. A particle's F blends its clusters' with the partition weights: the gradient at
+  // the scale the solver resolves. (Neighbouring particles in different clusters follow
+  // different goals, most of all under prestrain, so a gradient over one ring of neighbours
+  // reads those sub-cluster offsets as strains far above 1.) Particles in no cluster take the
+  // MLS gradient over their neighbours.
   std::vector<Eigen::Matrix3d> out;
   mls_.deformationGradients(x_, out);
+  std::vector<Eigen::Matrix3d> fc(clusters_.size(), Eigen::Matrix3d::Zero());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
+    for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
+      const Cluster& c = clusters_[ci];
+      if (c.particles.empty() || !(c.mass > 0.0)) continue;
+      const Eigen::Vector3d ref = x_[c.particles[0]];
+      Eigen::Vector3d sx = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
+      for (std::size_t k = 0; k < c.particles.size(); ++k) {
+        const double m = fitMass_[c.particles[k]];
+        const Eigen::Vector3d d = x_[c.particles[k]] - ref;
+        sx += m * d;
+        apq.noalias() += (m * d) * c.q[k].transpose();
+      }
+      apq.noalias() -= (sx / c.mass) * c.sumMq.transpose();
+      fc[ci] = (1.0 - materials_[c.tissue].prestrain) * apq * c.aqqInv;
+    }
+  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 1024), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p) {
+      Eigen::Matrix3d f = Eigen::Matrix3d::Zero();
+      double total = 0.0;
+      for (std::uint32_t m = memOffsets_[p]; m < memOffsets_[p + 1]; ++m) {
+        f += memWeight_[m] * fc[memCluster_[m]];
+        total += memWeight_[m];
+      }
+      if (total > 0.0 && f.allFinite()) out[p] = f / total;
+    }
+  });
   return out;
 }
 

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include "incise/engine/lattice_body.h"
+#include "incise/engine/lattice_field.h"
+#include "incise/engine/tissue_map.h"
 
 namespace incise::engine {
 namespace {
@@ -29,6 +31,68 @@ TEST(Mls, RigidMotionGivesTheRotationAndNoStrain) {
   for (double ei : e) EXPECT_LT(ei, 1e-10);
 }
 
+/// The body the mesher makes of a ball of radius 6 mm sampled at 1 mm: its surface particles
+/// sit on lattice edges at arbitrary fractions, so their neighbourhoods are irregular, some
+/// flat and some with very short edges.
+BodyDef meshedBall() {
+  const int n = 9;
+  const double h = 1.0;
+  std::vector<float> values;
+  for (int z = -n; z <= n; ++z)
+    for (int y = -n; y <= n; ++y)
+      for (int x = -n; x <= n; ++x)
+        values.push_back(float(6.0 - std::sqrt(double(x * x + y * y + z * z)) * h));
+  LatticeFieldView v;
+  v.dims = {2 * n + 1, 2 * n + 1, 2 * n + 1};
+  v.values = values.data();
+  v.indexToWorld = {h, 0, 0, -n * h, 0, h, 0, -n * h, 0, 0, h, -n * h};
+  return TissueMap::fromLattice(v, MeshOptions{}).body();
+}
+
+TEST(Mls, RigidMotionOfAMeshedBallGivesNoStrainAtAnyParticle) {
+  const BodyDef body = meshedBall();
+  const MlsModel mls(body);
+  const double angle = 30.0 * M_PI / 180.0;
+  const Eigen::Matrix3d r = Eigen::AngleAxisd(angle, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const std::vector<Eigen::Vector3d> x = mapped(body, r, {12, -7, 3});
+  std::vector<Eigen::Matrix3d> f;
+  mls.deformationGradients(x, f);
+  std::vector<double> e;
+  mls.greenStrain(x, e);
+  for (std::size_t p = 0; p < e.size(); ++p) {
+    EXPECT_LT(e[p], 1e-9) << "particle " << p << " (rank " << mls.rank(p) << ")";
+    if (mls.rank(p) > 0) {
+      EXPECT_LT((f[p] - r).norm(), 1e-9) << "particle " << p;
+    }
+  }
+}
+
+TEST(Mls, UniformStretchOfAMeshedBallGivesTheAnalyticGreenStrain) {
+  const BodyDef body = meshedBall();
+  const MlsModel mls(body);
+  const Eigen::Matrix3d a = Eigen::Vector3d(1.1, 1.0, 1.0).asDiagonal();
+  const Eigen::Matrix3d analytic = 0.5 * (a.transpose() * a - Eigen::Matrix3d::Identity()); // 0.105 along x
+  std::vector<Eigen::Matrix3d> f;
+  mls.deformationGradients(mapped(body, a, {1, 2, 3}), f);
+  std::vector<double> e;
+  mls.greenStrain(mapped(body, a, {1, 2, 3}), e);
+  std::size_t full = 0;
+  for (std::size_t p = 0; p < f.size(); ++p) {
+    const Eigen::Matrix3d green = 0.5 * (f[p].transpose() * f[p] - Eigen::Matrix3d::Identity());
+    if (mls.rank(p) == 3) {
+      ++full;
+      EXPECT_LT((green - analytic).norm(), 1e-9) << "particle " << p;
+      EXPECT_NEAR(e[p], 0.105, 1e-9) << "particle " << p;
+      continue;
+    }
+    // Within the directions the neighbours span, the strain is the analytic one.
+    const Eigen::MatrixXd span = mls.frame(p).leftCols(mls.rank(p));
+    EXPECT_LT((span.transpose() * (green - analytic) * span).norm(), 1e-9) << "particle " << p;
+    EXPECT_LE(e[p], 0.105 + 1e-9) << "particle " << p;
+  }
+  EXPECT_GT(full, f.size() / 2);
+}
+
 TEST(Mls, AffineStretchIsExactAtBoundaryParticlesToo) {
   const BodyDef body = makeLatticeBody({2, 2, 2}, 2.0);
   const MlsModel mls(body);
@@ -38,6 +102,42 @@ TEST(Mls, AffineStretchIsExactAtBoundaryParticlesToo) {
   mls.greenStrain(mapped(body, a, Eigen::Vector3d::Zero()), e);
   const double expected = 0.5 * std::sqrt(std::pow(1.21 - 1, 2) + std::pow(0.81 - 1, 2));
   for (double ei : e) EXPECT_NEAR(ei, expected, 1e-10);
+}
+
+TEST(Mls, RigidMotionOfFlatAndLinearNeighbourhoodsGivesTheRotation) {
+  // A 3 x 3 grid in the plane z = 0 (every neighbourhood flat) and a line (collinear).
+  BodyDef body;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) body.restPositions.push_back({2.0 * i, 1.5 * j, 0});
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) {
+      const std::uint32_t p = std::uint32_t(3 * j + i);
+      if (i < 2) body.edges.push_back({p, p + 1});
+      if (j < 2) body.edges.push_back({p, p + 3});
+    }
+  for (int i = 0; i < 3; ++i) body.restPositions.push_back({10.0 + i, 1, 1});
+  body.edges.push_back({9, 10});
+  body.edges.push_back({10, 11});
+  body.masses.assign(body.restPositions.size(), 1.0);
+  const MlsModel mls(body);
+  ASSERT_EQ(mls.clampedParticles(), body.particleCount());
+  const Eigen::Matrix3d r =
+      Eigen::AngleAxisd(30.0 * M_PI / 180.0, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  std::vector<Eigen::Matrix3d> f;
+  mls.deformationGradients(mapped(body, r, {4, -3, 2}), f);
+  std::vector<double> e;
+  mls.greenStrain(mapped(body, r, {4, -3, 2}), e);
+  for (std::size_t p = 0; p < f.size(); ++p) {
+    // A line says nothing of the turn about itself: there F takes the line to its image and
+    // is a rotation; a plane fixes the whole rotation.
+    if (mls.rank(p) == 1) {
+      EXPECT_LT((f[p] * mls.frame(p).col(0) - r * mls.frame(p).col(0)).norm(), 1e-12) << "particle " << p;
+      EXPECT_LT((f[p].transpose() * f[p] - Eigen::Matrix3d::Identity()).norm(), 1e-12) << "particle " << p;
+    } else {
+      EXPECT_LT((f[p] - r).norm(), 1e-12) << "particle " << p << " (rank " << mls.rank(p) << ")";
+    }
+    EXPECT_LT(e[p], 1e-12) << "particle " << p;
+  }
 }
 
 TEST(Mls, CollinearNeighboursAreClampedAndStayFinite) {

@@ -1,6 +1,9 @@
 #include "incise/engine/solver.h"
 
+#include <algorithm>
 #include <cmath>
+#include <iostream>
+#include <limits>
 #include <set>
 
 #include <Eigen/Geometry>
@@ -387,14 +390,71 @@ TEST(Solver, StrainReflectsStretch) {
   EXPECT_NEAR(e[0], 0.5 * (1.44 - 1.0), 1e-9);
 }
 
+TEST(Solver, StrainOfARigidMotionIsZeroAndOfAUniformStretchIsAnalytic) {
+  Material m;
+  m.prestrain = 0.2; // strain is measured against the body's rest shape, not the shrunk one
+  const BodyDef body = makeLatticeBody({6, 4, 3}, 1.0, m);
+  Solver s(body, noGravity());
+  s.setPinned({0});
+  const Eigen::Matrix3d r =
+      Eigen::AngleAxisd(30.0 * M_PI / 180.0, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d stretch = Eigen::Vector3d(1.1, 1.0, 1.0).asDiagonal();
+  const std::vector<Eigen::Vector3d> zero(body.particleCount(), Eigen::Vector3d::Zero());
+  for (const auto& [a, expected] : {std::pair{Eigen::Matrix3d(r), 0.0}, std::pair{Eigen::Matrix3d(stretch), 0.105}}) {
+    std::vector<Eigen::Vector3d> x;
+    for (const auto& p : body.restPositions) x.push_back(a * p + Eigen::Vector3d(7, -3, 2));
+    s.setState(x, zero);
+    const auto e = s.strain();
+    const auto f = s.deformationGradients();
+    for (std::size_t p = 0; p < e.size(); ++p) {
+      EXPECT_NEAR(e[p], expected, 1e-9) << "particle " << p;
+      EXPECT_LT((f[p] - a).norm(), 1e-9) << "particle " << p;
+    }
+  }
+}
+
+TEST(Solver, PrestrainedPadHeldAtItsBordersReadsTheStrainOfItsSag) {
+  // The default scenario's pad in small: prestrained skin, sides and bottom pinned, gravity.
+  // Neighbouring particles in different clusters follow different goals, so a gradient over
+  // one ring of neighbours reads strains far above 1 where the pad barely moves; the strain
+  // must stay at the scale of the displacement over the pad's size.
+  Material m;
+  m.stiffness = 0.7;
+  m.prestrain = 0.2;
+  const std::array<int, 3> cells{16, 12, 5};
+  const BodyDef body = makeLatticeBody(cells, 1.0, m);
+  SolverOptions o;
+  o.substeps = 8;
+  o.iterations = 1;
+  o.clusters.radius = 4.0;
+  Solver s(body, o);
+  std::vector<std::uint32_t> pins;
+  for (std::uint32_t p = 0; p < body.particleCount(); ++p) {
+    const Eigen::Vector3d& q = body.restPositions[p];
+    if (q.x() < 0.5 || q.x() > cells[0] - 0.5 || q.y() < 0.5 || q.y() > cells[1] - 0.5 || q.z() < 0.5)
+      pins.push_back(p);
+  }
+  s.setPinned(pins);
+  for (int i = 0; i < 30; ++i) s.step();
+  double moved = 0.0, strain = 0.0;
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    moved = std::max(moved, (s.positions()[p] - body.restPositions[p]).norm());
+  for (double e : s.strain()) strain = std::max(strain, e);
+  std::vector<double> ring;
+  MlsModel(body).greenStrain(s.positions(), ring);
+  std::cout << "[prestrained pad] largest displacement " << moved << " mm, strain: clusters "
+            << strain << ", one ring " << *std::max_element(ring.begin(), ring.end()) << "\n";
+  EXPECT_LT(strain, 0.2);
+}
+
 std::uint64_t runHashed(int threads) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
   Material m;
-  m.creep = 0.5;
+  m.creep = 60.0; // 1/s
   m.yield = 0.02;
   m.stiffness = 0.3;
+  m.reclusterCondition = 1.1;
   SolverOptions o;
-  o.reclusterCondition = 1.1;
   o.reclusterFadeSteps = 3;
   o.substeps = 2;
   const std::array<int, 3> cells{12, 4, 4};

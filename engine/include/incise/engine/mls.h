@@ -4,8 +4,10 @@
 // For particle i with neighbours j (BodyDef::edges, so never across a cut: a cut removes
 // the edges it crosses), with rest offsets u_ij = r_j - r_i and world offsets x_ij = x_j - x_i:
 //   F_i (sum_j w_ij u_ij u_ij^T) = sum_j w_ij x_ij u_ij^T,
-// solved with a pseudo-inverse that zeroes singular values below clampRatio * the largest
-// (a boundary or cut particle whose neighbours are coplanar has a rank-deficient moment).
+// solved with a pseudo-inverse that zeroes eigenvalues below clampRatio * the largest (a
+// boundary or cut particle whose neighbours are coplanar has a rank-deficient moment). The
+// directions the neighbours do not span are completed as a rotation (see
+// deformationGradients), so a rigid motion gives F = R and no strain at every particle.
 #pragma once
 
 #include <cstddef>
@@ -44,6 +46,10 @@ public:
   explicit MlsModel(const BodyDef& body, const MlsOptions& options = MlsOptions{});
 
   /// Deformation gradient of every particle. A particle without neighbours gets identity.
+  /// Where the neighbours span a plane only, the plane's normal maps to the unit normal of
+  /// its image; where they span a line, the other directions turn with the line. So the
+  /// strain of such a particle is exact within its neighbourhood's span and reads no
+  /// stretch across it.
   /// @param[in]  positions world positions, mm, one per particle
   /// @param[out] outF      resized to the particle count
   void deformationGradients(const std::vector<Eigen::Vector3d>& positions,
@@ -56,10 +62,15 @@ public:
                    std::vector<double>& outStrain) const;
 
   /// Number of particles whose moment matrix needed a clamp (rank deficient). Their clamped
-  /// directions map as the identity in F.
+  /// directions are completed as a rotation in F.
   std::size_t clampedParticles() const { return clamped_; }
   /// Whether particle p's moment matrix needed a clamp.
   bool clamped(std::size_t p) const { return clampedFlag_[p] != 0; }
+  /// Directions particle p's neighbours span (3 unless clamped; 0 without neighbours).
+  int rank(std::size_t p) const { return rank_[p]; }
+  /// A rotation whose first rank(p) columns span particle p's neighbourhood (identity when
+  /// rank(p) is 3).
+  const Eigen::Matrix3d& frame(std::size_t p) const { return frame_[p]; }
 
   /// Recomputes the rows of some particles after a topology change edited the body in place
   /// (new particles appended): their neighbours (from body.edges), weights and moments; the
@@ -76,7 +87,8 @@ private:
   std::vector<std::uint32_t> neighbours_;     // neighbour ids
   std::vector<Eigen::Vector3d> weightedU_;    // w_ij u_ij per neighbour
   std::vector<Eigen::Matrix3d> invMoment_;    // pseudo-inverse of sum w u u^T per particle
-  std::vector<Eigen::Matrix3d> nullProjector_; // onto the clamped directions (zero if none)
+  std::vector<Eigen::Matrix3d> frame_;        // moment eigenframe, spanned directions first (clamped rows)
+  std::vector<std::uint8_t> rank_;            // directions the neighbours span (0..3)
   std::vector<std::uint8_t> clampedFlag_;     // per particle: the moment needed a clamp
   std::size_t clamped_ = 0;
   MlsOptions options_;

@@ -1,5 +1,5 @@
 // Elastoplastic solver: clustered shape matching with plasticity (Jones 2016), reclustering
-// (Falkenstein 2017) and MLS strain, over the flat BodyDef arrays.
+// (Falkenstein 2017) and strain from the cluster fits, over the flat BodyDef arrays.
 //
 // One substep of length h = dt / substeps:
 //   v += h g (gravity), x* = x + h v                      (free flight)
@@ -166,9 +166,13 @@ public:
   const std::vector<std::uint32_t>& membershipOffsets() const { return memOffsets_; }
   const std::vector<std::uint32_t>& membershipClusters() const { return memCluster_; }
   const std::vector<double>& membershipWeights() const { return memWeight_; }
-  /// Green strain magnitude per particle from MLS (computed on call, parallel).
+  /// Green strain magnitude |E|_F, E = (F^T F - I) / 2, per particle, against the body's
+  /// rest shape, with F from deformationGradients (computed on call, parallel).
   std::vector<double> strain() const;
-  /// MLS deformation gradient per particle (computed on call).
+  /// Deformation gradient per particle against the body's rest shape (computed on call): the
+  /// partition-weighted blend of its clusters' affine fits of the current positions (a rigid
+  /// motion gives the rotation, a uniform stretch the stretch, a prestrained body held at its
+  /// rest shape the identity); the MLS gradient for particles in no cluster.
   std::vector<Eigen::Matrix3d> deformationGradients() const;
   const StabilityCounters& counters() const { return counters_; }
   const TopologyStats& lastTopologyStats() const { return topoStats_; }
