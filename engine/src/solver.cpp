@@ -59,12 +59,14 @@ void validateMaterial(const Material& m, std::size_t t) {
     bad("prestrain", m.prestrain, "[0, 0.5)", "skin uses about 0.05..0.2");
   if (!(m.yield >= 0.0) || !std::isfinite(m.yield))
     bad("yield", m.yield, "[0, inf)", "use 0..0.15");
-  if (!(m.creep >= 0.0 && m.creep <= 1.0))
-    bad("creep", m.creep, "[0, 1]", "use 0 for elastic, up to 1 for perfectly plastic");
+  if (!(m.creep >= 0.0) || !std::isfinite(m.creep))
+    bad("creep", m.creep, "[0, inf) 1/s", "use 0 for elastic; a rate of r per second flows 1 - e^-r of the excess strain in a second");
   if (!(m.hardening >= 0.0) || !std::isfinite(m.hardening))
     bad("hardening", m.hardening, "[0, inf)", "use 0..0.1");
   if (!(m.maxPlastic >= 0.0) || !std::isfinite(m.maxPlastic))
     bad("maxPlastic", m.maxPlastic, "[0, inf)", "use about 0.5");
+  if (!(m.reclusterCondition > 1.0) || !std::isfinite(m.reclusterCondition))
+    bad("reclusterCondition", m.reclusterCondition, "(1, inf)", "2 is typical");
 }
 
 } // namespace
@@ -112,7 +114,6 @@ void validateOptions(const SolverOptions& o) {
   if (!(o.speedLimit >= 0.0)) fail("speedLimit must be >= 0 mm/s (0 derives it)");
   if (!(o.nanRerunFraction >= 0.0 && o.nanRerunFraction <= 1.0))
     fail("nanRerunFraction must be in [0, 1]");
-  if (!(o.reclusterCondition > 1.0)) fail("reclusterCondition must be > 1 (2 is typical)");
   if (o.reclusterFadeSteps < 1) fail("reclusterFadeSteps must be >= 1");
   if (!(o.dampingReferenceDt > 0.0)) fail("dampingReferenceDt must be > 0 s");
   if (!(o.aqqClampRatio >= 0.0 && o.aqqClampRatio < 1.0)) fail("aqqClampRatio must be in [0, 1)");
@@ -644,7 +645,7 @@ void Solver::damp(double h) {
   });
 }
 
-void Solver::plasticity() {
+void Solver::plasticity(double h) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 8), [&](const auto& r) {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       Cluster& c = clusters_[ci];
@@ -658,7 +659,9 @@ void Solver::plasticity() {
       const double norm = (star - Eigen::Vector3d::Ones()).norm();
       const double threshold = mat.yield + mat.hardening * c.hardening;
       if (!(norm > threshold) || norm <= 0.0) continue;
-      const double gamma = std::min(mat.creep * (norm - threshold) / norm, 1.0);
+      // creep is a rate (1/s): the substep's share of it, so the flow over a given time does
+      // not depend on how many substeps it is split into.
+      const double gamma = std::min(mat.creep * h * (norm - threshold) / norm, 1.0);
       const Eigen::Vector3d powered(std::pow(star[0], gamma), std::pow(star[1], gamma),
                                     std::pow(star[2], gamma));
       Eigen::Matrix3d fp = c.V * powered.asDiagonal() * c.V.transpose() * c.Fp;
@@ -671,7 +674,9 @@ void Solver::plasticity() {
       fp /= std::cbrt(fpDet);
       c.Fp = fp;
       c.FpInv = fp.inverse();
-      c.hardening += (s - Eigen::Vector3d::Ones()).norm();
+      // Hardening grows with the plastic flow itself (the share gamma of the deviatoric
+      // stretch that flowed), so it too is the same over a given time for any substeps.
+      c.hardening += gamma * norm;
       Eigen::JacobiSVD<Eigen::Matrix3d> svd(fp);
       const Eigen::Vector3d fs = svd.singularValues();
       c.condFp = fs[2] > 0.0 ? fs[0] / fs[2] : std::numeric_limits<double>::infinity();
@@ -748,7 +753,7 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
         });
     counters_.speedLimitHits += tally.hits;
     counters_.nanCount += tally.nans;
-    if (anyPlastic_) plasticity();
+    if (anyPlastic_) plasticity(h);
     if (tally.nans > nanLimit) {
       if (outReason) {
         std::ostringstream m;

@@ -516,11 +516,12 @@ void Solver::advanceReclustering() {
     return;
   }
   if (!anyPlastic_) return;
+  // The cluster furthest beyond its tissue's trigger (the ratio of cond(Fp) to it).
   std::size_t worst = clusters_.size();
-  double worstCond = options_.reclusterCondition;
+  double worstRatio = 1.0;
   for (std::size_t c = 0; c < clusters_.size(); ++c)
-    if (clusters_[c].condFp > worstCond) {
-      worstCond = clusters_[c].condFp;
+    if (clusters_[c].condFp / materials_[clusters_[c].tissue].reclusterCondition > worstRatio) {
+      worstRatio = clusters_[c].condFp / materials_[clusters_[c].tissue].reclusterCondition;
       worst = c;
     }
   if (worst < clusters_.size()) startRecluster(worst);

@@ -339,15 +339,19 @@ void readMaterial(Checker& c, const TreeNode& n, const std::string& path, engine
   c.num(n, "stiffness", path, m.stiffness, Range{0, 1, true, false});
   c.num(n, "damping", path, m.damping, closed(0, 1));
   c.num(n, "prestrain", path, m.prestrain, Range{0, 0.5, false, true});
-  c.num(n, "edge_stiffness", path, m.edgeStiffness, atLeast(0));
+  // Known, so that the message names what to use instead of calling it a typo.
+  if (const TreeNode* e = n.find("edge_stiffness"))
+    c.error(*e, join(path, "edge_stiffness") + " is not supported: it never acted on the "
+                "simulation; set " + join(path, "stiffness") + " (shape-matching stiffness, (0, 1]) instead");
   if (const TreeNode* p = n.find("plasticity")) {
     const std::string pp = join(path, "plasticity");
     if (c.isMap(*p, pp)) {
-      c.checkKeys(*p, pp, {"yield", "creep", "hardening", "max"});
+      c.checkKeys(*p, pp, {"yield", "creep", "hardening", "max", "recluster_condition"});
       c.num(*p, "yield", pp, m.yield, atLeast(0));
-      c.num(*p, "creep", pp, m.creep, closed(0, 1));
+      c.num(*p, "creep", pp, m.creep, atLeast(0));
       c.num(*p, "hardening", pp, m.hardening, atLeast(0));
       c.num(*p, "max", pp, m.maxPlastic, atLeast(0));
+      c.num(*p, "recluster_condition", pp, m.reclusterCondition, above(1));
     }
   }
 }

@@ -217,7 +217,7 @@ TEST(RunPlausibility, HundredfoldGravityEndsWithExit3) {
 TEST(RunPlausibility, LargePlasticLimitEndsStableOrWithExit3) {
   const fs::path dir = testDir();
   runAndCheckPlausibility(dir, physicsSlab(), "plastic",
-                          "--set 'tissues[0].material.plasticity={yield: 0, creep: 1, max: 1.5}'");
+                          "--set 'tissues[0].material.plasticity={yield: 0, creep: 480, max: 1.5}'");
 }
 
 // ---- step size -----------------------------------------------------------------------------

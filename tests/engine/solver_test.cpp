@@ -156,8 +156,11 @@ TEST(Solver, MaterialsOutOfRangeAreInputErrorsNamingTheField) {
   m.yield = -0.1;
   cases.push_back({"yield", m});
   m = Material{};
-  m.creep = 1.5;
+  m.creep = std::numeric_limits<double>::infinity();
   cases.push_back({"creep", m});
+  m = Material{};
+  m.reclusterCondition = 1.0;
+  cases.push_back({"reclusterCondition", m});
   m = Material{};
   m.creep = -0.5;
   cases.push_back({"creep", m});
@@ -187,7 +190,7 @@ TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
   elastic.setPinned(leftFace(kBar));
   elastic.step();
   EXPECT_FALSE(elastic.counters().plasticStageRan);
-  m.creep = 0.5;
+  m.creep = 30.0; // 1/s
   m.yield = 0.01;
   m.stiffness = 0.05;
   BodyDef plasticBody = makeLatticeBody(kBar, 1.0, m);
@@ -205,10 +208,11 @@ TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
 
 TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
   // Start sheared and let go: an elastic bar springs back to zero strain, a perfectly
-  // plastic one (yield 0, creep 1) keeps much of the shear as its new rest shape.
+  // plastic one (yield 0, all the strain flowing in a step) keeps much of the shear as its
+  // new rest shape.
   SolverOptions o = noGravity();
-  o.reclusterCondition = 1e9; // keep the clusters
-  auto finalStrain = [&](const Material& m) {
+  auto finalStrain = [&](Material m) {
+    m.reclusterCondition = 1e9; // keep the clusters
     const BodyDef body = makeLatticeBody(kBar, 1.0, m);
     Solver s(body, o);
     std::vector<Eigen::Vector3d> x = body.restPositions;
@@ -222,13 +226,52 @@ TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
   Material elastic;
   elastic.stiffness = 0.2;
   Material plastic = elastic;
-  plastic.creep = 1.0;
+  plastic.creep = 60.0; // 1/s: all of it in one step of 1/60 s
   plastic.yield = 0.0;
   plastic.maxPlastic = 2.0;
   const double e = finalStrain(elastic), p = finalStrain(plastic);
   EXPECT_LT(e, 0.01);
   EXPECT_GT(p, 0.03);
   EXPECT_GT(p, 4.0 * e);
+}
+
+TEST(Solver, CreepIsARatePerSecondWhateverTheSubsteps) {
+  // A bar held sheared by pins on every particle but its interior ones flows plastically at
+  // the same pace for 1, 2 and 8 substeps: 0.01/s lets about 1 % of the shear flow in the
+  // second simulated (a flow fraction per substep would flow 45 % in one substep per step
+  // and 99 % in eight).
+  Material m;
+  m.creep = 0.01;
+  m.yield = 0.0;
+  m.maxPlastic = 2.0;
+  m.reclusterCondition = 1e9;
+  const std::array<int, 3> cells{4, 2, 2};
+  const BodyDef body = makeLatticeBody(cells, 1.0, m);
+  auto meanFlow = [&](int substeps) {
+    SolverOptions o = noGravity();
+    o.substeps = substeps;
+    Solver s(body, o);
+    std::vector<Eigen::Vector3d> x = body.restPositions;
+    for (auto& p : x) p.x() += 0.3 * p.z();
+    s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d::Zero()));
+    std::vector<std::uint32_t> pins;
+    for (int k = 0; k <= cells[2]; ++k)
+      for (int j = 0; j <= cells[1]; ++j)
+        for (int i = 0; i <= cells[0]; ++i)
+          if (i == 0 || i == cells[0] || j != 1 || k != 1) pins.push_back(latticeParticleId(cells, i, j, k));
+    s.setPinned(pins); // held where they are: sheared
+    for (int i = 0; i < 60; ++i) s.step();
+    double flow = 0.0;
+    for (std::size_t c = 0; c < s.clusterCount(); ++c)
+      flow += (s.clusterPlastic(c) - Eigen::Matrix3d::Identity()).norm() / double(s.clusterCount());
+    return flow;
+  };
+  const double one = meanFlow(1), two = meanFlow(2), eight = meanFlow(8);
+  std::cout << "[creep 0.01/s over 1 s] mean |Fp - I|: 1 substep " << one << ", 2 " << two << ", 8 " << eight << "\n";
+  EXPECT_GT(one, 1e-3);
+  EXPECT_LT(one, 0.01);
+  EXPECT_NEAR(two, one, 0.02 * one);
+  EXPECT_NEAR(eight, one, 0.02 * one);
 }
 
 TEST(Solver, PrestrainMakesACutGape) {
@@ -295,12 +338,12 @@ TEST(Solver, ParticleInNoCellFallsLoose) {
 
 TEST(Solver, ReclusteringReplacesIllConditionedClusters) {
   Material m;
-  m.creep = 1.0;
+  m.creep = 60.0; // 1/s
   m.yield = 0.0;
   m.stiffness = 0.1;
   m.maxPlastic = 1.5;
+  m.reclusterCondition = 1.2;
   SolverOptions o;
-  o.reclusterCondition = 1.2;
   o.reclusterFadeSteps = 5;
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody, o);

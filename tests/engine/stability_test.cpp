@@ -243,7 +243,7 @@ TEST(Stability, CutThroughTheWholeBodyUnderGravity) {
 TEST(Stability, PerfectlyPlasticYieldZeroCreepOne) {
   Material m;
   m.yield = 0.0;
-  m.creep = 1.0;
+  m.creep = 60.0; // 1/s: all the strain flows in one step of 1/60 s
   m.stiffness = 0.3;
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody);

@@ -321,6 +321,21 @@ TEST(Scenario, PlasticityQuery) {
   EXPECT_DOUBLE_EQ(s.tissues[0].material.maxPlastic, 0.2);
   EXPECT_DOUBLE_EQ(s.tissues[0].material.hardening, 1.0);
   EXPECT_FALSE(parse(withLine(7, "    material: {plasticity: {yield: 0.01}}")).hasPlasticity());
+  EXPECT_DOUBLE_EQ(s.tissues[0].material.reclusterCondition, 2.0);
+  // creep is a rate (1/s), so values above 1 are fine; the reclustering trigger is a key.
+  const Scenario fast = parse(withLine(7, "    material: {plasticity: {creep: 240, recluster_condition: 1.5}}"));
+  EXPECT_DOUBLE_EQ(fast.tissues[0].material.creep, 240.0);
+  EXPECT_DOUBLE_EQ(fast.tissues[0].material.reclusterCondition, 1.5);
+  const auto trigger = errorsOf(withLine(7, "    material: {plasticity: {creep: 1, recluster_condition: 1}}"));
+  ASSERT_EQ(trigger.size(), 1u);
+  EXPECT_NE(trigger[0].find("recluster_condition"), std::string::npos) << trigger[0];
+}
+
+TEST(Scenario, EdgeStiffnessIsRefusedNamingStiffness) {
+  const auto errors = errorsOf(withLine(7, "    material: {edge_stiffness: 2}"));
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_NE(errors[0].find("edge_stiffness is not supported"), std::string::npos) << errors[0];
+  EXPECT_NE(errors[0].find("material.stiffness"), std::string::npos) << errors[0];
 }
 
 TEST(Scenario, RenderAndReport) {

@@ -21,9 +21,13 @@ struct Material {
   double edgeStiffness = 1.0; ///< spring stiffness per mm of edge, N/mm (for the edge embedding)
   double prestrain = 0.0;     ///< rest-shape shrink fraction in [0, 0.5): skin under tension
   double yield = 0.0;         ///< plastic yield, >= 0 (0 with creep 0: elastic)
-  double creep = 0.0;         ///< plastic flow rate, [0, 1]
+  /// Plastic flow rate, 1/s, >= 0: the fraction of the strain beyond the yield that turns
+  /// plastic per second (per substep of length h: creep * h, at most all of it), so the flow
+  /// over a given time does not depend on the substeps.
+  double creep = 0.0;
   double hardening = 0.0;     ///< hardening K, >= 0
   double maxPlastic = 0.5;    ///< bound on |Fp - I|, >= 0
+  double reclusterCondition = 2.0; ///< cond(Fp) above which a cluster of this tissue is replaced, > 1
   bool plastic() const { return creep > 0.0; }
 };
 

@@ -8,10 +8,11 @@
 //                     goal g_ic = R Fp q_ic + x_c
 //     per particle:   x* += sum_c w_ic alpha_c (g_ic - x*)
 //   v = (x* - x) / h, x = x*                              (so v gained alpha (g - x)/h + h g)
+//   plasticity per cluster (only when some tissue is plastic): Material::creep is a rate in
+//   1/s, so the substep flows creep * h of the strain beyond the yield
 // once per step, after the last substep:
 //   damping: v += d (v_rigid - v), v_rigid the cluster's rigid (linear + angular) velocity
-//   plasticity per cluster (only when some tissue is plastic; Material::creep is the flow
-//   fraction per substep)
+// A cluster whose cond(Fp) exceeds its tissue's Material::reclusterCondition is replaced.
 // Pinned particles follow their targets (linearly over the substeps) and take no goal; in
 // the fits they weigh pinnedMassScale times their mass, so the clusters holding them follow.
 // Clusters are single-tissue; alpha, damping and plasticity come from that tissue. Partition
@@ -81,7 +82,6 @@ struct SolverOptions {
   double aqqClampRatio = 1e-8;                       ///< relative eigenvalue clamp of A_qq's pseudo-inverse
   double speedLimit = 0.0;                           ///< mm/s; 0: the larger of the body's bounding-box diagonal per substep and 2e4 mm/s
   double nanRerunFraction = 0.01;                    ///< more NaN particles than this fraction (or than 16) re-runs the step with half dt
-  double reclusterCondition = 2.0;                   ///< cond(Fp) above which a cluster is replaced (> 1)
   int reclusterFadeSteps = 30;                       ///< steps over which the old cluster fades out and the new one in (>= 1)
   double dampingReferenceDt = 1.0 / 60.0;            ///< s: Material::damping is the fraction of non-rigid velocity removed per this time
   double pinnedMassScale = 1e3;                      ///< weight of a pinned particle in cluster fits, times its mass (>= 1): pins act as heavy
@@ -147,7 +147,8 @@ public:
   void applyTopologyChange(const TopologyChange& change);
 
   /// Starts replacing cluster `cluster` now (finishing a fade in progress first); for tests
-  /// and benchmarks. Reclustering normally starts by itself when cond(Fp) exceeds the limit.
+  /// and benchmarks. Reclustering normally starts by itself when cond(Fp) exceeds the
+  /// tissue's Material::reclusterCondition.
   void forceRecluster(std::size_t cluster);
 
   // --- accessors ---------------------------------------------------------------------
@@ -266,7 +267,8 @@ private:
   void fitClusters();
   void applyGoals();
   void damp(double h);
-  void plasticity();
+  /// Plastic flow of every plastic cluster over a substep of length @p h (s).
+  void plasticity(double h);
   void advanceReclustering();
   void finishRecluster();
   void startRecluster(std::size_t c);
