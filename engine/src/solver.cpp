@@ -508,6 +508,24 @@ void Solver::setState(const std::vector<Eigen::Vector3d>& positions,
 // ---------------------------------------------------------------------------------------
 // The step
 
+Eigen::Matrix3d Solver::currentApq(const Cluster& c, Eigen::Vector3d& outCentre) const {
+  // Offsets from a member keep the sums small where positions are far from the origin.
+  const Eigen::Vector3d ref = x_[c.particles[0]];
+  Eigen::Vector3d sx = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
+  for (std::size_t k = 0; k < c.particles.size(); ++k) {
+    const std::uint32_t p = c.particles[k];
+    const double m = fitMass_[p];
+    const Eigen::Vector3d d = x_[p] - ref;
+    sx += m * d;
+    apq.noalias() += (m * d) * c.q[k].transpose();
+  }
+  const Eigen::Vector3d dc = sx / c.mass;
+  outCentre = ref + dc;
+  apq.noalias() -= dc * c.sumMq.transpose();
+  return apq;
+}
+
 void Solver::fitClusters() {
   poses_.resize(clusters_.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
@@ -517,21 +535,7 @@ void Solver::fitClusters() {
       c.fitOk = false;
       c.inverted = false;
       if (n == 0 || !(c.mass > 0.0)) continue;
-      // Offsets from a member keep the sums small where positions are far from the origin.
-      const Eigen::Vector3d ref = x_[c.particles[0]];
-      Eigen::Vector3d sx = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
-      for (std::size_t k = 0; k < n; ++k) {
-        const std::uint32_t p = c.particles[k];
-        const double m = fitMass_[p];
-        const Eigen::Vector3d d = x_[p] - ref;
-        sx += m * d;
-        apq.noalias() += (m * d) * c.q[k].transpose();
-      }
-      const Eigen::Vector3d dc = sx / c.mass;
-      c.xc = ref + dc;
-      apq.noalias() -= dc * c.sumMq.transpose();
-      c.F = apq * c.aqqInv;
+      c.F = currentApq(c, c.xc) * c.aqqInv;
       const Eigen::Matrix3d fe = c.F * c.FpInv;
       if (!fe.allFinite() || !c.xc.allFinite()) continue;
       Eigen::JacobiSVD<Eigen::Matrix3d> svd(fe, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -919,17 +923,8 @@ std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       const Cluster& c = clusters_[ci];
       if (c.particles.empty() || !(c.mass > 0.0)) continue;
-      const Eigen::Vector3d ref = x_[c.particles[0]];
-      Eigen::Vector3d sx = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
-      for (std::size_t k = 0; k < c.particles.size(); ++k) {
-        const double m = fitMass_[c.particles[k]];
-        const Eigen::Vector3d d = x_[c.particles[k]] - ref;
-        sx += m * d;
-        apq.noalias() += (m * d) * c.q[k].transpose();
-      }
-      apq.noalias() -= (sx / c.mass) * c.sumMq.transpose();
-      fc[ci] = (1.0 - materials_[c.tissue].prestrain) * apq * c.aqqInv;
+      Eigen::Vector3d centre;
+      fc[ci] = (1.0 - materials_[c.tissue].prestrain) * currentApq(c, centre) * c.aqqInv;
     }
   });
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 1024), [&](const auto& r) {

@@ -264,6 +264,9 @@ private:
   void normaliseParticle(std::size_t p);
   void renormaliseWeights(const std::vector<std::uint32_t>& particles);
   bool runSubsteps(int substeps, double h, std::string* outReason);
+  /// A_pq = sum m (x - x_c) q^T of cluster @p c (non-empty, mass > 0) at the current
+  /// positions, with its mass centre x_c in @p outCentre.
+  Eigen::Matrix3d currentApq(const Cluster& c, Eigen::Vector3d& outCentre) const;
   void fitClusters();
   void applyGoals();
   void damp(double h);
