@@ -418,7 +418,8 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   }
   if (frames)
     timing.stageMs["render"] = frames->ms();
-  if (cutting && out.firstContact < 0)
+  // A run that stopped for its physics may have stopped before the blade got there.
+  if (cutting && out.firstContact < 0 && out.unstable.empty())
     report.warnings.push_back("the blade never touched the tissue: check the trajectory against "
                               "the volume (its world bounds are in report.volume)");
   return out;

@@ -181,6 +181,7 @@ int runAndCheckPlausibility(const fs::path& dir, const SlabCut& cut, const std::
     EXPECT_EQ(stop["step"], report["steps_done"]) << stop;
     EXPECT_NE(stop["fix"].get<std::string>().find("simulation."), std::string::npos) << stop;
     EXPECT_NE(r.err.find(stop["check"].get<std::string>()), std::string::npos) << r.err;
+    EXPECT_FALSE(hasWarning(report, "never touched")) << name << ": stopped before the blade got there";
   }
   return r.exitCode;
 }
