@@ -59,12 +59,14 @@ void validateMaterial(const Material& m, std::size_t t) {
     bad("prestrain", m.prestrain, "[0, 0.5)", "skin uses about 0.05..0.2");
   if (!(m.yield >= 0.0) || !std::isfinite(m.yield))
     bad("yield", m.yield, "[0, inf)", "use 0..0.15");
-  if (!(m.creep >= 0.0 && m.creep <= 1.0))
-    bad("creep", m.creep, "[0, 1]", "use 0 for elastic, up to 1 for perfectly plastic");
+  if (!(m.creep >= 0.0) || !std::isfinite(m.creep))
+    bad("creep", m.creep, "[0, inf) 1/s", "use 0 for elastic; a rate of r per second flows 1 - e^-r of the excess strain in a second");
   if (!(m.hardening >= 0.0) || !std::isfinite(m.hardening))
     bad("hardening", m.hardening, "[0, inf)", "use 0..0.1");
   if (!(m.maxPlastic >= 0.0) || !std::isfinite(m.maxPlastic))
     bad("maxPlastic", m.maxPlastic, "[0, inf)", "use about 0.5");
+  if (!(m.reclusterCondition > 1.0) || !std::isfinite(m.reclusterCondition))
+    bad("reclusterCondition", m.reclusterCondition, "(1, inf)", "2 is typical");
 }
 
 } // namespace
@@ -112,7 +114,6 @@ void validateOptions(const SolverOptions& o) {
   if (!(o.speedLimit >= 0.0)) fail("speedLimit must be >= 0 mm/s (0 derives it)");
   if (!(o.nanRerunFraction >= 0.0 && o.nanRerunFraction <= 1.0))
     fail("nanRerunFraction must be in [0, 1]");
-  if (!(o.reclusterCondition > 1.0)) fail("reclusterCondition must be > 1 (2 is typical)");
   if (o.reclusterFadeSteps < 1) fail("reclusterFadeSteps must be >= 1");
   if (!(o.dampingReferenceDt > 0.0)) fail("dampingReferenceDt must be > 0 s");
   if (!(o.aqqClampRatio >= 0.0 && o.aqqClampRatio < 1.0)) fail("aqqClampRatio must be in [0, 1)");
@@ -148,7 +149,9 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   lastGood_ = x_;
   pinnedFlag_.assign(np, 0);
   computeDerived();
-  energy0_ = kineticEnergy() + potentialEnergy();
+  fitClusters(); // goals of the rest state: a prestrained body starts with elastic energy
+  counters_.elasticEnergy = elasticEnergy();
+  energy0_ = kineticEnergy() + potentialEnergy() + counters_.elasticEnergy;
   counters_.kineticEnergy = 0.0;
   // The buffers a topology change writes, sized with room for growth and faulted in now.
   const std::size_t nc = body_->cellCount();
@@ -476,8 +479,13 @@ void Solver::setPinned(const std::vector<std::uint32_t>& particles) {
                         "region against the body)");
   std::vector<std::uint8_t> flag(np, 0);
   for (std::uint32_t p : ids) flag[p] = 1;
+  const double elasticBefore = elasticEnergy();
   pinnedFlag_.swap(flag);
   updateFitMasses(flag);
+  // Pinned particles carry no elastic energy: re-base so the drift does not jump.
+  fitClusters();
+  counters_.elasticEnergy = elasticEnergy();
+  energy0_ += counters_.elasticEnergy - elasticBefore;
   pinned_ = particles; // the caller's order: targets come in it
   pinTarget_.resize(pinned_.size());
   for (std::size_t k = 0; k < pinned_.size(); ++k) pinTarget_[k] = x_[pinned_[k]];
@@ -550,6 +558,24 @@ void Solver::setState(const std::vector<Eigen::Vector3d>& positions,
 // ---------------------------------------------------------------------------------------
 // The step
 
+Eigen::Matrix3d Solver::currentApq(const Cluster& c, Eigen::Vector3d& outCentre) const {
+  // Offsets from a member keep the sums small where positions are far from the origin.
+  const Eigen::Vector3d ref = x_[c.particles[0]];
+  Eigen::Vector3d sx = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
+  for (std::size_t k = 0; k < c.particles.size(); ++k) {
+    const std::uint32_t p = c.particles[k];
+    const double m = fitMass_[p];
+    const Eigen::Vector3d d = x_[p] - ref;
+    sx += m * d;
+    apq.noalias() += (m * d) * c.q[k].transpose();
+  }
+  const Eigen::Vector3d dc = sx / c.mass;
+  outCentre = ref + dc;
+  apq.noalias() -= dc * c.sumMq.transpose();
+  return apq;
+}
+
 void Solver::fitClusters() {
   poses_.resize(clusters_.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
@@ -559,21 +585,7 @@ void Solver::fitClusters() {
       c.fitOk = false;
       c.inverted = false;
       if (n == 0 || !(c.mass > 0.0)) continue;
-      // Offsets from a member keep the sums small where positions are far from the origin.
-      const Eigen::Vector3d ref = x_[c.particles[0]];
-      Eigen::Vector3d sx = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
-      for (std::size_t k = 0; k < n; ++k) {
-        const std::uint32_t p = c.particles[k];
-        const double m = fitMass_[p];
-        const Eigen::Vector3d d = x_[p] - ref;
-        sx += m * d;
-        apq.noalias() += (m * d) * c.q[k].transpose();
-      }
-      const Eigen::Vector3d dc = sx / c.mass;
-      c.xc = ref + dc;
-      apq.noalias() -= dc * c.sumMq.transpose();
-      c.F = apq * c.aqqInv;
+      c.F = currentApq(c, c.xc) * c.aqqInv;
       const Eigen::Matrix3d fe = c.F * c.FpInv;
       if (!fe.allFinite() || !c.xc.allFinite()) continue;
       Eigen::JacobiSVD<Eigen::Matrix3d> svd(fe, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -687,7 +699,7 @@ void Solver::damp(double h) {
   });
 }
 
-void Solver::plasticity() {
+void Solver::plasticity(double h) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 8), [&](const auto& r) {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       Cluster& c = clusters_[ci];
@@ -701,7 +713,9 @@ void Solver::plasticity() {
       const double norm = (star - Eigen::Vector3d::Ones()).norm();
       const double threshold = mat.yield + mat.hardening * c.hardening;
       if (!(norm > threshold) || norm <= 0.0) continue;
-      const double gamma = std::min(mat.creep * (norm - threshold) / norm, 1.0);
+      // creep is a rate (1/s): the substep's share of it, so the flow over a given time does
+      // not depend on how many substeps it is split into.
+      const double gamma = std::min(mat.creep * h * (norm - threshold) / norm, 1.0);
       const Eigen::Vector3d powered(std::pow(star[0], gamma), std::pow(star[1], gamma),
                                     std::pow(star[2], gamma));
       Eigen::Matrix3d fp = c.V * powered.asDiagonal() * c.V.transpose() * c.Fp;
@@ -714,7 +728,9 @@ void Solver::plasticity() {
       fp /= std::cbrt(fpDet);
       c.Fp = fp;
       c.FpInv = fp.inverse();
-      c.hardening += (s - Eigen::Vector3d::Ones()).norm();
+      // Hardening grows with the plastic flow itself (the share gamma of the deviatoric
+      // stretch that flowed), so it too is the same over a given time for any substeps.
+      c.hardening += gamma * norm;
       Eigen::JacobiSVD<Eigen::Matrix3d> svd(fp);
       const Eigen::Vector3d fs = svd.singularValues();
       c.condFp = fs[2] > 0.0 ? fs[0] / fs[2] : std::numeric_limits<double>::infinity();
@@ -748,6 +764,8 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
       applyGoals();
     }
     counters_.invertedClusters += inverted;
+    counters_.clusterFits += clusters_.size() * static_cast<std::size_t>(options_.iterations);
+    counters_.particleSubsteps += np;
     const double invH = 1.0 / h;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
       for (std::size_t p = r.begin(); p != r.end(); ++p) v_[p] = (x_[p] - xPrev_[p]) * invH;
@@ -789,7 +807,7 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
         });
     counters_.speedLimitHits += tally.hits;
     counters_.nanCount += tally.nans;
-    if (anyPlastic_) plasticity();
+    if (anyPlastic_) plasticity(h);
     if (tally.nans > nanLimit) {
       if (outReason) {
         std::ostringstream m;
@@ -867,9 +885,12 @@ void Solver::step() {
   time_ += options_.dt;
   ++stepIndex_;
   counters_.plasticStageRan = anyPlastic_;
+  // Before reclustering changes the clusters: the poses are those of the step's last fit.
+  counters_.elasticEnergy = elasticEnergy();
   advanceReclustering();
   counters_.kineticEnergy = kineticEnergy();
-  counters_.energyDrift = counters_.kineticEnergy + potentialEnergy() - energy0_;
+  counters_.energyDrift =
+      counters_.kineticEnergy + potentialEnergy() + counters_.elasticEnergy - energy0_;
   const double maxSpeed = blockReduce<double>(
       np, 4096,
       [&](std::size_t b, std::size_t e) {
@@ -892,6 +913,29 @@ double Solver::kineticEnergy() const {
                    [](double a, double b) { return a + b; });
 }
 
+double Solver::elasticEnergy() const {
+  if (poses_.size() != clusters_.size()) return 0.0;
+  const double h = options_.dt / options_.substeps;
+  return 0.5 / (h * h) *
+         blockReduce<double>(
+             x_.size(), 4096,
+             [&](std::size_t b, std::size_t e) {
+               double s = 0.0;
+               for (std::size_t p = b; p < e; ++p) {
+                 if (pinnedFlag_[p]) continue;
+                 double sp = 0.0;
+                 for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+                   const Pose& c = poses_[memCluster_[m]];
+                   if (c.alpha == 0.0) continue;
+                   sp += memWeight_[m] * c.alpha * (c.T * memQ_[m] + c.xc - x_[p]).squaredNorm();
+                 }
+                 s += body_->masses[p] * sp;
+               }
+               return s;
+             },
+             [](double a, double b) { return a + b; });
+}
+
 double Solver::potentialEnergy() const {
   const Eigen::Vector3d g = options_.gravity;
   return blockReduce<double>(
@@ -905,14 +949,45 @@ double Solver::potentialEnergy() const {
 }
 
 std::vector<double> Solver::strain() const {
-  std::vector<double> out;
-  mls_.greenStrain(x_, out);
+  const std::vector<Eigen::Matrix3d> f = deformationGradients();
+  std::vector<double> out(f.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, f.size(), 2048), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p)
+      out[p] = (0.5 * (f[p].transpose() * f[p] - Eigen::Matrix3d::Identity())).norm();
+  });
   return out;
 }
 
 std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
+  // Each cluster's affine fit of the current positions, F_c = A_pq A_qq^-1, maps the
+  // prestrained offsets q = (1 - prestrain) (r - c); times (1 - prestrain) it maps the rest
+  // offsets. A particle's F blends its clusters' with the partition weights: the gradient at
+  // the scale the solver resolves. (Neighbouring particles in different clusters follow
+  // different goals, most of all under prestrain, so a gradient over one ring of neighbours
+  // reads those sub-cluster offsets as strains far above 1.) Particles in no cluster take the
+  // MLS gradient over their neighbours.
   std::vector<Eigen::Matrix3d> out;
   mls_.deformationGradients(x_, out);
+  std::vector<Eigen::Matrix3d> fc(clusters_.size(), Eigen::Matrix3d::Zero());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
+    for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
+      const Cluster& c = clusters_[ci];
+      if (c.particles.empty() || !(c.mass > 0.0)) continue;
+      Eigen::Vector3d centre;
+      fc[ci] = (1.0 - materials_[c.tissue].prestrain) * currentApq(c, centre) * c.aqqInv;
+    }
+  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 1024), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p) {
+      Eigen::Matrix3d f = Eigen::Matrix3d::Zero();
+      double total = 0.0;
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+        f += memWeight_[m] * fc[memCluster_[m]];
+        total += memWeight_[m];
+      }
+      if (total > 0.0 && f.allFinite()) out[p] = f / total;
+    }
+  });
   return out;
 }
 

@@ -1,6 +1,9 @@
 #include "incise/engine/solver.h"
 
+#include <algorithm>
 #include <cmath>
+#include <iostream>
+#include <limits>
 #include <set>
 
 #include <Eigen/Geometry>
@@ -153,8 +156,11 @@ TEST(Solver, MaterialsOutOfRangeAreInputErrorsNamingTheField) {
   m.yield = -0.1;
   cases.push_back({"yield", m});
   m = Material{};
-  m.creep = 1.5;
+  m.creep = std::numeric_limits<double>::infinity();
   cases.push_back({"creep", m});
+  m = Material{};
+  m.reclusterCondition = 1.0;
+  cases.push_back({"reclusterCondition", m});
   m = Material{};
   m.creep = -0.5;
   cases.push_back({"creep", m});
@@ -184,7 +190,7 @@ TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
   elastic.setPinned(leftFace(kBar));
   elastic.step();
   EXPECT_FALSE(elastic.counters().plasticStageRan);
-  m.creep = 0.5;
+  m.creep = 30.0; // 1/s
   m.yield = 0.01;
   m.stiffness = 0.05;
   BodyDef plasticBody = makeLatticeBody(kBar, 1.0, m);
@@ -202,10 +208,11 @@ TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
 
 TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
   // Start sheared and let go: an elastic bar springs back to zero strain, a perfectly
-  // plastic one (yield 0, creep 1) keeps much of the shear as its new rest shape.
+  // plastic one (yield 0, all the strain flowing in a step) keeps much of the shear as its
+  // new rest shape.
   SolverOptions o = noGravity();
-  o.reclusterCondition = 1e9; // keep the clusters
-  auto finalStrain = [&](const Material& m) {
+  auto finalStrain = [&](Material m) {
+    m.reclusterCondition = 1e9; // keep the clusters
     const BodyDef body = makeLatticeBody(kBar, 1.0, m);
     Solver s(body, o);
     std::vector<Eigen::Vector3d> x = body.restPositions;
@@ -219,13 +226,52 @@ TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
   Material elastic;
   elastic.stiffness = 0.2;
   Material plastic = elastic;
-  plastic.creep = 1.0;
+  plastic.creep = 60.0; // 1/s: all of it in one step of 1/60 s
   plastic.yield = 0.0;
   plastic.maxPlastic = 2.0;
   const double e = finalStrain(elastic), p = finalStrain(plastic);
   EXPECT_LT(e, 0.01);
   EXPECT_GT(p, 0.03);
   EXPECT_GT(p, 4.0 * e);
+}
+
+TEST(Solver, CreepIsARatePerSecondWhateverTheSubsteps) {
+  // A bar held sheared by pins on every particle but its interior ones flows plastically at
+  // the same pace for 1, 2 and 8 substeps: 0.01/s lets about 1 % of the shear flow in the
+  // second simulated (a flow fraction per substep would flow 45 % in one substep per step
+  // and 99 % in eight).
+  Material m;
+  m.creep = 0.01;
+  m.yield = 0.0;
+  m.maxPlastic = 2.0;
+  m.reclusterCondition = 1e9;
+  const std::array<int, 3> cells{4, 2, 2};
+  const BodyDef body = makeLatticeBody(cells, 1.0, m);
+  auto meanFlow = [&](int substeps) {
+    SolverOptions o = noGravity();
+    o.substeps = substeps;
+    Solver s(body, o);
+    std::vector<Eigen::Vector3d> x = body.restPositions;
+    for (auto& p : x) p.x() += 0.3 * p.z();
+    s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d::Zero()));
+    std::vector<std::uint32_t> pins;
+    for (int k = 0; k <= cells[2]; ++k)
+      for (int j = 0; j <= cells[1]; ++j)
+        for (int i = 0; i <= cells[0]; ++i)
+          if (i == 0 || i == cells[0] || j != 1 || k != 1) pins.push_back(latticeParticleId(cells, i, j, k));
+    s.setPinned(pins); // held where they are: sheared
+    for (int i = 0; i < 60; ++i) s.step();
+    double flow = 0.0;
+    for (std::size_t c = 0; c < s.clusterCount(); ++c)
+      flow += (s.clusterPlastic(c) - Eigen::Matrix3d::Identity()).norm() / double(s.clusterCount());
+    return flow;
+  };
+  const double one = meanFlow(1), two = meanFlow(2), eight = meanFlow(8);
+  std::cout << "[creep 0.01/s over 1 s] mean |Fp - I|: 1 substep " << one << ", 2 " << two << ", 8 " << eight << "\n";
+  EXPECT_GT(one, 1e-3);
+  EXPECT_LT(one, 0.01);
+  EXPECT_NEAR(two, one, 0.02 * one);
+  EXPECT_NEAR(eight, one, 0.02 * one);
 }
 
 TEST(Solver, PrestrainMakesACutGape) {
@@ -292,12 +338,12 @@ TEST(Solver, ParticleInNoCellFallsLoose) {
 
 TEST(Solver, ReclusteringReplacesIllConditionedClusters) {
   Material m;
-  m.creep = 1.0;
+  m.creep = 60.0; // 1/s
   m.yield = 0.0;
   m.stiffness = 0.1;
   m.maxPlastic = 1.5;
+  m.reclusterCondition = 1.2;
   SolverOptions o;
-  o.reclusterCondition = 1.2;
   o.reclusterFadeSteps = 5;
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody, o);
@@ -387,14 +433,71 @@ TEST(Solver, StrainReflectsStretch) {
   EXPECT_NEAR(e[0], 0.5 * (1.44 - 1.0), 1e-9);
 }
 
+TEST(Solver, StrainOfARigidMotionIsZeroAndOfAUniformStretchIsAnalytic) {
+  Material m;
+  m.prestrain = 0.2; // strain is measured against the body's rest shape, not the shrunk one
+  const BodyDef body = makeLatticeBody({6, 4, 3}, 1.0, m);
+  Solver s(body, noGravity());
+  s.setPinned({0});
+  const Eigen::Matrix3d r =
+      Eigen::AngleAxisd(30.0 * M_PI / 180.0, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d stretch = Eigen::Vector3d(1.1, 1.0, 1.0).asDiagonal();
+  const std::vector<Eigen::Vector3d> zero(body.particleCount(), Eigen::Vector3d::Zero());
+  for (const auto& [a, expected] : {std::pair{Eigen::Matrix3d(r), 0.0}, std::pair{Eigen::Matrix3d(stretch), 0.105}}) {
+    std::vector<Eigen::Vector3d> x;
+    for (const auto& p : body.restPositions) x.push_back(a * p + Eigen::Vector3d(7, -3, 2));
+    s.setState(x, zero);
+    const auto e = s.strain();
+    const auto f = s.deformationGradients();
+    for (std::size_t p = 0; p < e.size(); ++p) {
+      EXPECT_NEAR(e[p], expected, 1e-9) << "particle " << p;
+      EXPECT_LT((f[p] - a).norm(), 1e-9) << "particle " << p;
+    }
+  }
+}
+
+TEST(Solver, PrestrainedPadHeldAtItsBordersReadsTheStrainOfItsSag) {
+  // The default scenario's pad in small: prestrained skin, sides and bottom pinned, gravity.
+  // Neighbouring particles in different clusters follow different goals, so a gradient over
+  // one ring of neighbours reads strains far above 1 where the pad barely moves; the strain
+  // must stay at the scale of the displacement over the pad's size.
+  Material m;
+  m.stiffness = 0.7;
+  m.prestrain = 0.2;
+  const std::array<int, 3> cells{16, 12, 5};
+  const BodyDef body = makeLatticeBody(cells, 1.0, m);
+  SolverOptions o;
+  o.substeps = 8;
+  o.iterations = 1;
+  o.clusters.radius = 4.0;
+  Solver s(body, o);
+  std::vector<std::uint32_t> pins;
+  for (std::uint32_t p = 0; p < body.particleCount(); ++p) {
+    const Eigen::Vector3d& q = body.restPositions[p];
+    if (q.x() < 0.5 || q.x() > cells[0] - 0.5 || q.y() < 0.5 || q.y() > cells[1] - 0.5 || q.z() < 0.5)
+      pins.push_back(p);
+  }
+  s.setPinned(pins);
+  for (int i = 0; i < 30; ++i) s.step();
+  double moved = 0.0, strain = 0.0;
+  for (std::size_t p = 0; p < body.particleCount(); ++p)
+    moved = std::max(moved, (s.positions()[p] - body.restPositions[p]).norm());
+  for (double e : s.strain()) strain = std::max(strain, e);
+  std::vector<double> ring;
+  MlsModel(body).greenStrain(s.positions(), ring);
+  std::cout << "[prestrained pad] largest displacement " << moved << " mm, strain: clusters "
+            << strain << ", one ring " << *std::max_element(ring.begin(), ring.end()) << "\n";
+  EXPECT_LT(strain, 0.2);
+}
+
 std::uint64_t runHashed(int threads) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
   Material m;
-  m.creep = 0.5;
+  m.creep = 60.0; // 1/s
   m.yield = 0.02;
   m.stiffness = 0.3;
+  m.reclusterCondition = 1.1;
   SolverOptions o;
-  o.reclusterCondition = 1.1;
   o.reclusterFadeSteps = 3;
   o.substeps = 2;
   const std::array<int, 3> cells{12, 4, 4};

@@ -1,5 +1,5 @@
 // Elastoplastic solver: clustered shape matching with plasticity (Jones 2016), reclustering
-// (Falkenstein 2017) and MLS strain, over the flat BodyDef arrays.
+// (Falkenstein 2017) and strain from the cluster fits, over the flat BodyDef arrays.
 //
 // One substep of length h = dt / substeps:
 //   v += h g (gravity), x* = x + h v                      (free flight)
@@ -8,10 +8,11 @@
 //                     goal g_ic = R Fp q_ic + x_c
 //     per particle:   x* += sum_c w_ic alpha_c (g_ic - x*)
 //   v = (x* - x) / h, x = x*                              (so v gained alpha (g - x)/h + h g)
+//   plasticity per cluster (only when some tissue is plastic): Material::creep is a rate in
+//   1/s, so the substep flows creep * h of the strain beyond the yield
 // once per step, after the last substep:
 //   damping: v += d (v_rigid - v), v_rigid the cluster's rigid (linear + angular) velocity
-//   plasticity per cluster (only when some tissue is plastic; Material::creep is the flow
-//   fraction per substep)
+// A cluster whose cond(Fp) exceeds its tissue's Material::reclusterCondition is replaced.
 // Pinned particles follow their targets (linearly over the substeps) and take no goal; in
 // the fits they weigh pinnedMassScale times their mass, so the clusters holding them follow.
 // Clusters are single-tissue; alpha, damping and plasticity come from that tissue. Partition
@@ -53,14 +54,21 @@ struct TopologyStats {
 struct StabilityCounters {
   std::size_t nanCount = 0;           ///< particles found non-finite and reset to their last good position
   std::size_t invertedClusters = 0;   ///< cluster fits with det F < 0 (reflection fixed), summed over passes
+  std::size_t clusterFits = 0;        ///< cluster fits done, summed over passes (the share's denominator)
   std::size_t degenerateClusters = 0; ///< clusters/pieces that could not define a rotation (merged, dropped or fitted by pseudo-inverse)
   std::size_t pseudoInverseClamps = 0;///< eigenvalues clamped in cluster A_qq and MLS moment pseudo-inverses
   std::size_t speedLimitHits = 0;     ///< particle substeps whose speed was clamped to the limit
+  std::size_t particleSubsteps = 0;   ///< particle substeps done (the speed-limit share's denominator)
   std::size_t stepsRerun = 0;         ///< steps re-run with half dt after too many NaNs
   std::size_t reclusterings = 0;      ///< clusters replaced by reclustering
   double maxSpeed = 0.0;              ///< largest particle speed seen at the end of a step, mm/s
   double kineticEnergy = 0.0;         ///< at the end of the last step, g mm^2/s^2 (1e-9 J)
-  double energyDrift = 0.0;           ///< (kinetic + gravitational) now minus at construction, g mm^2/s^2; pins and cuts do work
+  /// Shape-matching energy at the end of the last step, g mm^2/s^2: the sum over unpinned
+  /// particles and their clusters of w alpha m |g - x|^2 / (2 h^2) (w the partition weight,
+  /// alpha the stiffness, g the goal of the step's last fit, h the substep length): the
+  /// energy of the springs alpha m / h^2 that one goal projection per substep amounts to.
+  double elasticEnergy = 0.0;
+  double energyDrift = 0.0;           ///< (kinetic + gravitational + elastic) now minus at construction, g mm^2/s^2; pins and cuts do work
   bool plasticStageRan = false;       ///< whether the last step ran the plasticity stage
 };
 
@@ -75,7 +83,6 @@ struct SolverOptions {
   double aqqClampRatio = 1e-8;                       ///< relative eigenvalue clamp of A_qq's pseudo-inverse
   double speedLimit = 0.0;                           ///< mm/s; 0: the larger of the body's bounding-box diagonal per substep and 2e4 mm/s
   double nanRerunFraction = 0.01;                    ///< more NaN particles than this fraction (or than 16) re-runs the step with half dt
-  double reclusterCondition = 2.0;                   ///< cond(Fp) above which a cluster is replaced (> 1)
   int reclusterFadeSteps = 30;                       ///< steps over which the old cluster fades out and the new one in (>= 1)
   double dampingReferenceDt = 1.0 / 60.0;            ///< s: Material::damping is the fraction of non-rigid velocity removed per this time
   double pinnedMassScale = 1e3;                      ///< weight of a pinned particle in cluster fits, times its mass (>= 1): pins act as heavy
@@ -141,7 +148,8 @@ public:
   void applyTopologyChange(const TopologyChange& change);
 
   /// Starts replacing cluster `cluster` now (finishing a fade in progress first); for tests
-  /// and benchmarks. Reclustering normally starts by itself when cond(Fp) exceeds the limit.
+  /// and benchmarks. Reclustering normally starts by itself when cond(Fp) exceeds the
+  /// tissue's Material::reclusterCondition.
   void forceRecluster(std::size_t cluster);
 
   // --- accessors ---------------------------------------------------------------------
@@ -162,9 +170,15 @@ public:
     std::vector<double> weights;
   };
   MembershipTable memberships() const;
-  /// Green strain magnitude per particle from MLS (computed on call, parallel).
+  /// Number of clusters that hold particle @p p (0: a loose particle).
+  std::size_t membershipCount(std::size_t p) const { return memRows_.size(p); }
+  /// Green strain magnitude |E|_F, E = (F^T F - I) / 2, per particle, against the body's
+  /// rest shape, with F from deformationGradients (computed on call, parallel).
   std::vector<double> strain() const;
-  /// MLS deformation gradient per particle (computed on call).
+  /// Deformation gradient per particle against the body's rest shape (computed on call): the
+  /// partition-weighted blend of its clusters' affine fits of the current positions (a rigid
+  /// motion gives the rotation, a uniform stretch the stretch, a prestrained body held at its
+  /// rest shape the identity); the MLS gradient for particles in no cluster.
   std::vector<Eigen::Matrix3d> deformationGradients() const;
   const StabilityCounters& counters() const { return counters_; }
   const TopologyStats& lastTopologyStats() const { return topoStats_; }
@@ -258,15 +272,21 @@ private:
   void normaliseParticle(std::size_t p);
   void renormaliseWeights(const std::vector<std::uint32_t>& particles);
   bool runSubsteps(int substeps, double h, std::string* outReason);
+  /// A_pq = sum m (x - x_c) q^T of cluster @p c (non-empty, mass > 0) at the current
+  /// positions, with its mass centre x_c in @p outCentre.
+  Eigen::Matrix3d currentApq(const Cluster& c, Eigen::Vector3d& outCentre) const;
   void fitClusters();
   void applyGoals();
   void damp(double h);
-  void plasticity();
+  /// Plastic flow of every plastic cluster over a substep of length @p h (s).
+  void plasticity(double h);
   void advanceReclustering();
   void finishRecluster();
   void startRecluster(std::size_t c);
   double potentialEnergy() const;
   double kineticEnergy() const;
+  /// StabilityCounters::elasticEnergy of the current positions against the last fit's goals.
+  double elasticEnergy() const;
   void computeDerived();
   void updateFitMasses(const std::vector<std::uint8_t>& previousPinned);
 
