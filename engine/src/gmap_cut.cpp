@@ -224,12 +224,32 @@ struct Cutter::Impl {
     return faces;
   }
 
+  /// Volume by the divergence theorem. A face that may not be flat (its vertices moved onto a
+  /// cut or a front) must be split into the same triangles from both its cells, and before
+  /// and after it became a cut wall, or the cells' volumes would not add up: such a face fans
+  /// from its centroid, which does not depend on where its cycle starts. A face of the
+  /// tissue's outer surface fans from its apex, as when the map was built.
   double cellVolumeOf(std::uint32_t c) const {
     double v = 0;
     for (const auto& face : facesOfCell(c)) {
-      const Eigen::Vector3d& a = m.rest[m.particleOf(face[0])];
-      for (std::size_t k = 1; k + 1 < face.size(); ++k)
-        v += a.dot(m.rest[m.particleOf(face[k])].cross(m.rest[m.particleOf(face[k + 1])]));
+      std::size_t apex = face.size();
+      if (lcc.is_free<3>(face[0]) && !lcc.is_marked(face[0], m.cutMark))
+        for (std::size_t k = 0; k < face.size() && apex == face.size(); ++k)
+          if (lcc.is_marked(face[k], m.apexMark))
+            apex = k;
+      auto at = [&](std::size_t k) -> const Eigen::Vector3d& { return m.rest[m.particleOf(face[k % face.size()])]; };
+      if (face.size() == 3 || apex < face.size()) {
+        const std::size_t a = apex < face.size() ? apex : 0;
+        for (std::size_t k = 1; k + 1 < face.size(); ++k)
+          v += at(a).dot(at(a + k).cross(at(a + k + 1)));
+        continue;
+      }
+      Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+      for (std::size_t k = 0; k < face.size(); ++k)
+        centre += at(k);
+      centre /= double(face.size());
+      for (std::size_t k = 0; k < face.size(); ++k)
+        v += centre.dot(at(k).cross(at(k + 1)));
     }
     return v / 6.0;
   }
@@ -361,7 +381,7 @@ struct Cutter::Impl {
 
   /// Signed distance to the swept surface (nearest triangle's oriented plane side), and
   /// whether any swept triangle is within reach.
-  double signedDistance(const Eigen::Vector3d& p, bool* near = nullptr) const {
+  double signedDistance(const Eigen::Vector3d& p, bool* near = nullptr, double* toPlane = nullptr) const {
     double best = INFINITY, sign = 1;
     const Eigen::Vector3d r = Eigen::Vector3d::Constant(bucket);
     forSweptNear(p - r, p + r, [&](std::uint32_t id) {
@@ -371,6 +391,8 @@ struct Cutter::Impl {
       if (d < best) {
         best = d;
         sign = (p - t[0]).dot(sweptNormal[id]) >= 0 ? 1 : -1;
+        if (toPlane)
+          *toPlane = (p - t[0]).dot(sweptNormal[id]);
       }
     });
     if (near)
@@ -441,11 +463,11 @@ struct Cutter::Impl {
   /// Inserts vertex @p p (a new particle) on the edge of dart @p d, in every face and cell
   /// around it. The half towards d's vertex keeps the edge; the other half is a new edge.
   /// Returns the new particle. Stiffness is shared by length.
-  std::uint32_t splitEdge(Dart d, const Eigen::Vector3d& p, CutChange& change,
+  std::uint32_t splitEdge(Dart d, const Eigen::Vector3d& p, bool onCutSurface, CutChange& change,
                           std::vector<std::uint32_t>& touchedCells) {
     const std::uint32_t u = m.particleOf(d), v = m.particleOf(lcc.alpha<0>(d));
     const std::uint32_t w = newParticle(p);
-    onCut[w] = 1;
+    onCut[w] = onCutSurface ? 1 : 0;
     change.newParticles.push_back(w);
     // The new vertex starts where the edge's nearer end is.
     change.newParticleSource.push_back((p - m.rest[u]).norm() <= (p - m.rest[v]).norm() ? u : v);
@@ -688,19 +710,131 @@ struct Cutter::Impl {
     return result;
   }
 
-  CellState trySplit(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched) {
+  /// Where an edge crosses a cutting surface: a dart of the edge at its '+' end, and the
+  /// crossing's parameter from that end.
+  struct Crossing {
+    Dart dart;
+    double t;
+  };
+  using Crossings = std::map<std::uint32_t, Crossing>; // by edge id
+  using Sides = std::unordered_map<std::uint32_t, int>; // particle -> +1, -1, 0 = on the surface
+
+  /// A front surface: the plane through a boundary edge of the swept sheet, perpendicular to
+  /// the sheet. The sheet lies on its negative side ("behind"); ahead of it the sheet has not
+  /// reached yet.
+  struct Front {
+    Eigen::Vector3d o, n;
+  };
+  enum class FrontPlace { Straddles, Behind, Ahead };
+
+  /// The front for the sheet's boundary edge nearest to @p x, searched among the swept
+  /// triangles near the box [lo, hi]. False when no boundary edge is near.
+  bool frontNear(const Eigen::Vector3d& x, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, Front& out) const {
+    double best = INFINITY;
+    const Eigen::Vector3d r = Eigen::Vector3d::Constant(h);
+    forSweptNear(lo - r, hi + r, [&](std::uint32_t id) {
+      const SweptTriangle& t = swept[id];
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector3d &a = t[k], &b = t[(k + 1) % 3];
+        if (sweptEdges.count({pointKey(b), pointKey(a)}))
+          continue; // an inner edge: its neighbour runs the other way
+        const Eigen::Vector3d e = b - a;
+        const double s = std::clamp((x - a).dot(e) / e.squaredNorm(), 0.0, 1.0);
+        const double d = (x - (a + s * e)).norm();
+        Eigen::Vector3d n = e.cross(sweptNormal[id]);
+        if (d >= best || n.norm() < 1e-12 * h)
+          continue;
+        n.normalize();
+        if (n.dot(t[(k + 2) % 3] - a) > 0)
+          n = -n;
+        best = d;
+        out = {a, n};
+      }
+    });
+    return std::isfinite(best);
+  }
+
+  /// Sides of cell c's vertices against front @p f; a vertex within the sliver tolerance of
+  /// it lies on it. Returns where the cell is.
+  FrontPlace frontSides(std::uint32_t c, const Front& f, Sides& side, std::size_t& snapped) const {
+    const double onTol = settings.minEdgeFraction * h;
+    bool plus = false, minus = false;
+    snapped = 0;
+    for (std::uint32_t p : cellVertices(c)) {
+      const double d = (m.rest[p] - f.o).dot(f.n);
+      const int s = std::abs(d) < onTol ? 0 : d > 0 ? 1 : -1;
+      snapped += s == 0 && std::abs(d) > 1e-9 * h;
+      side[p] = s;
+      plus |= s > 0;
+      minus |= s < 0;
+    }
+    return plus && minus ? FrontPlace::Straddles : plus ? FrontPlace::Ahead : FrontPlace::Behind;
+  }
+
+  /// Crossings of cell c's edges whose ends lie on opposite sides, by the signed distances
+  /// @p dist of their ends (the surface taken as flat along the edge).
+  template <class Dist>
+  Crossings crossingsBySides(const std::vector<std::vector<Dart>>& faces, const Sides& side, Dist&& dist) const {
+    Crossings out;
+    for (const auto& face : faces)
+      for (Dart f : face) {
+        const std::uint32_t a = m.particleOf(f), b = m.particleOf(lcc.alpha<0>(f));
+        if (side.at(a) == 0 || side.at(b) == 0 || side.at(a) == side.at(b) || out.count(m.edgeOf(f)))
+          continue;
+        const Dart plusDart = side.at(a) > 0 ? f : lcc.alpha<0>(f);
+        const double dp = dist(m.particleOf(plusDart)), dq = dist(m.particleOf(lcc.alpha<0>(plusDart)));
+        const double t = dp - dq > 0 ? dp / (dp - dq) : 0.5;
+        out[m.edgeOf(f)] = {plusDart, std::clamp(t, settings.minEdgeFraction, 1.0 - settings.minEdgeFraction)};
+      }
+    return out;
+  }
+
+  /// Cells a front split left waiting for the sheet (filled by trySplit, drained by cutStep).
+  std::vector<std::uint32_t> waitingParts;
+
+  /// Cell c straddles front @p f: splits it there (the new face stays sewn), then cuts each
+  /// part by the sheet as far as the sheet reaches.
+  CellState splitAtFront(std::uint32_t c, const Front& f, Sides& fside, CutChange& change,
+                         std::vector<std::uint32_t>& touched, int depth) {
+    const Crossings cross = crossingsBySides(facesOfCell(c), fside, [&](std::uint32_t p) { return (m.rest[p] - f.o).dot(f.n); });
+    const std::int64_t behind = splitBySides(c, fside, cross, false, change, touched);
+    if (behind < 0)
+      return CellState::Waiting;
+    ++change.frontCells;
+    refresh(touched, change);
+    touched.clear();
+    for (const std::uint32_t part : {std::uint32_t(behind), c}) {
+      const CellState s = trySplit(part, change, touched, depth + 1);
+      if (s == CellState::Waiting)
+        waitingParts.push_back(part);
+      if (s == CellState::Skipped) {
+        ++change.skippedCells;
+        snapCell(part, change, touched);
+      }
+      refresh(touched, change);
+      touched.clear();
+    }
+    return CellState::Split;
+  }
+
+  /// Cuts cell c by the swept sheet: across it where the sheet crosses it, up to the front
+  /// (the sheet's boundary edge) where the sheet ends inside it.
+  CellState trySplit(std::uint32_t c, CutChange& change, std::vector<std::uint32_t>& touched, int depth = 0) {
     const auto faces = facesOfCell(c);
     // A vertex within minEdgeFraction of the swept surface is taken to lie on it (the cut
     // passes through the vertex instead of leaving a sliver); so is a vertex an earlier split
     // put on the surface.
     const double onTol = settings.minEdgeFraction * h;
     const double cutTol = (settings.minEdgeFraction * 1.01 + 1e-6) * h;
-    std::unordered_map<std::uint32_t, int> side; // +1, -1, 0 = on the cut
+    Sides side;
+    std::unordered_map<std::uint32_t, double> dist;
     bool anyPlus = false, anyMinus = false, anyNear = false;
     for (std::uint32_t p : cellVertices(c)) {
       bool near = false;
-      const double d = signedDistance(m.rest[p], &near);
+      double plane = 0;
+      const double d = signedDistance(m.rest[p], &near, &plane);
       anyNear |= near;
+      dist[p] = plane; // to the plane of the nearest swept triangle: the sheet continued
       int s = d >= 0 ? 1 : -1;
       if (std::abs(d) < onTol || (onCut[p] && std::abs(d) < cutTol))
         s = 0;
@@ -710,66 +844,99 @@ struct Cutter::Impl {
     }
     if (!anyNear)
       return CellState::Untouched;
-    if (!(anyPlus && anyMinus)) {
-      // The surface may run along faces of this cell: dissociate sewn faces that lie on it.
-      bool any = false;
-      for (const auto& face : faces) {
-        if (lcc.is_free<3>(face[0]))
-          continue;
-        Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-        bool allOn = true;
-        for (Dart f : face) {
-          allOn &= side[m.particleOf(f)] == 0;
-          centre += m.rest[m.particleOf(f)];
-        }
-        if (!allOn || std::abs(signedDistance(centre / double(face.size()))) > cutTol)
-          continue;
-        const std::uint32_t other = m.cellOf(lcc.alpha<3>(face[0]));
-        dissociateFace(face, change);
-        touched.push_back(c);
-        touched.push_back(other);
-        any = true;
-      }
-      return any ? CellState::Split : CellState::Untouched;
-    }
+    if (!(anyPlus && anyMinus))
+      return dissociateFacesOnSheet(c, faces, side, cutTol, change, touched);
 
     // Edges whose ends lie on opposite sides must be crossed by the swept surface; otherwise
-    // the cut front is still inside this cell.
-    struct Crossing {
-      Dart dart; // a dart of the edge at its '+' end
-      double t;  // from that end
-    };
-    std::map<std::uint32_t, Crossing> crossings; // by edge id
-    bool missing = false;
+    // the sheet ends inside this cell, at a front.
+    Crossings crossings;
+    std::vector<Dart> missing; // '+' end darts of edges the sheet does not reach
     for (const auto& face : faces)
       for (Dart f : face) {
         const std::uint32_t a = m.particleOf(f), b = m.particleOf(lcc.alpha<0>(f));
-        if (side[a] == 0 || side[b] == 0 || side[a] == side[b])
-          continue;
         const std::uint32_t e = m.edgeOf(f);
-        if (crossings.count(e))
+        if (side[a] == 0 || side[b] == 0 || side[a] == side[b] || crossings.count(e))
           continue;
         const Dart plusDart = side[a] > 0 ? f : lcc.alpha<0>(f);
         const Eigen::Vector3d& p = m.rest[m.particleOf(plusDart)];
         const Eigen::Vector3d& q = m.rest[m.particleOf(lcc.alpha<0>(plusDart))];
-        double t = crossing(p, q);
+        const double t = crossing(p, q);
         if (t < 0) {
-          missing = true;
+          missing.push_back(plusDart);
+          crossings[e] = {plusDart, -1};
           continue;
         }
-        t = std::clamp(t, settings.minEdgeFraction, 1.0 - settings.minEdgeFraction);
-        crossings[e] = {plusDart, t};
+        crossings[e] = {plusDart, std::clamp(t, settings.minEdgeFraction, 1.0 - settings.minEdgeFraction)};
       }
-    // Opposite sides without a crossing: the front has not reached that edge yet. The cell
-    // waits if the front has entered it (some edge crossed, or a vertex on the cut).
-    if (missing) {
-      bool entered = !crossings.empty();
+    if (!missing.empty()) {
+      bool entered = missing.size() < crossings.size();
       for (const auto& [p, sd] : side)
         entered |= sd == 0;
-      return entered ? CellState::Waiting : CellState::Untouched;
+      if (!entered || depth >= 3)
+        return entered ? CellState::Waiting : CellState::Untouched;
+      // Each uncrossed edge points at the front nearest to where the sheet's plane meets it.
+      // The cell is split at the first front it straddles; a cell ahead of a front holds no
+      // sheet; a cell behind every front is cut by the sheet continued to the fronts.
+      Eigen::Vector3d lo = Eigen::Vector3d::Constant(INFINITY), hi = -lo;
+      for (std::uint32_t p : cellVertices(c)) {
+        lo = lo.cwiseMin(m.rest[p]);
+        hi = hi.cwiseMax(m.rest[p]);
+      }
+      for (Dart d : missing) {
+        const std::uint32_t a = m.particleOf(d), b = m.particleOf(lcc.alpha<0>(d));
+        const double t = dist[a] / (dist[a] - dist[b]);
+        Front f;
+        if (!frontNear(m.rest[a] + t * (m.rest[b] - m.rest[a]), lo, hi, f))
+          return CellState::Waiting;
+        Sides fside;
+        std::size_t snapped = 0;
+        const FrontPlace place = frontSides(c, f, fside, snapped);
+        change.frontSnaps += snapped;
+        if (place == FrontPlace::Ahead)
+          return CellState::Untouched;
+        if (place == FrontPlace::Straddles)
+          return splitAtFront(c, f, fside, change, touched, depth);
+      }
+      const Crossings extended = crossingsBySides(faces, side, [&](std::uint32_t p) { return dist.at(p); });
+      for (Dart d : missing)
+        crossings[m.edgeOf(d)] = extended.at(m.edgeOf(d));
     }
-    // Each face with both sides needs exactly two points on the cut.
+    return splitBySides(c, side, crossings, true, change, touched) >= 0 ? CellState::Split : CellState::Skipped;
+  }
+
+  /// The sheet runs along faces of cell c (no vertex on its '-' side, or none on its '+'
+  /// side): dissociates the sewn faces that lie on it.
+  CellState dissociateFacesOnSheet(std::uint32_t c, const std::vector<std::vector<Dart>>& faces, const Sides& side,
+                                   double cutTol, CutChange& change, std::vector<std::uint32_t>& touched) {
+    bool any = false;
     for (const auto& face : faces) {
+      if (lcc.is_free<3>(face[0]))
+        continue;
+      Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+      bool allOn = true;
+      for (Dart f : face) {
+        allOn &= side.at(m.particleOf(f)) == 0;
+        centre += m.rest[m.particleOf(f)];
+      }
+      if (!allOn || std::abs(signedDistance(centre / double(face.size()))) > cutTol)
+        continue;
+      const std::uint32_t other = m.cellOf(lcc.alpha<3>(face[0]));
+      dissociateFace(face, change);
+      touched.push_back(c);
+      touched.push_back(other);
+      any = true;
+    }
+    return any ? CellState::Split : CellState::Untouched;
+  }
+
+  /// Splits cell c between its '+' and '-' vertices (@p side), through the crossings of the
+  /// edges between them. A @p wall split dissociates the new face (two cut walls); otherwise
+  /// the two parts stay sewn. Returns the new cell (the '-' part), or -1 when the cell's cut
+  /// pattern is not supported (nothing changed then).
+  std::int64_t splitBySides(std::uint32_t c, Sides& side, const Crossings& crossings, bool wall, CutChange& change,
+                            std::vector<std::uint32_t>& touched) {
+    // Each face with both sides needs exactly two points on the cut.
+    for (const auto& face : facesOfCell(c)) {
       int plus = 0, minus = 0, onCutCount = 0, crossed = 0;
       for (Dart f : face) {
         const int s = side[m.particleOf(f)];
@@ -779,7 +946,7 @@ struct Cutter::Impl {
         crossed += crossings.count(m.edgeOf(f)) ? 1 : 0;
       }
       if (plus && minus && onCutCount + crossed != 2)
-        return CellState::Skipped;
+        return -1;
     }
 
     // 1) Vertices on crossed edges (every cell around the edge gains the vertex).
@@ -787,7 +954,7 @@ struct Cutter::Impl {
     for (auto& [e, x] : crossings) {
       const Eigen::Vector3d& p = m.rest[m.particleOf(x.dart)];
       const Eigen::Vector3d& q = m.rest[m.particleOf(lcc.alpha<0>(x.dart))];
-      const std::uint32_t w = splitEdge(x.dart, p + x.t * (q - p), change, touched);
+      const std::uint32_t w = splitEdge(x.dart, p + x.t * (q - p), wall, change, touched);
       side[w] = 0;
     }
     // 2) Faces with both sides get an edge between their two cut points.
@@ -806,16 +973,33 @@ struct Cutter::Impl {
       const std::size_t i = cutPos[0], j = cutPos[1];
       if (j - i == 1 || (i == 0 && j == face.size() - 1))
         continue;
+      // A face that is not flat splits into triangles other than its own: the cell across it
+      // changes volume too.
+      if (!lcc.is_free<3>(face[0]))
+        touched.push_back(m.cellOf(lcc.alpha<3>(face[0])));
       splitFace(face, i, j);
     }
-    // 3) The loop: edges of the cell joining two cut points between a '+' and a '-' face.
+    // 3) The loop, then 4) the split: two new polygons along it.
+    std::vector<Dart> ordered;
+    if (!loopBetweenSides(c, side, ordered))
+      return -1;
+    const std::uint32_t newCell = splitVolume(c, ordered, wall, change);
+    // 5) Embeddings of both parts and of every cell that gained a vertex.
+    touched.push_back(c);
+    touched.push_back(newCell);
+    return newCell;
+  }
+
+  /// The loop of cell c's edges that join two cut points between a '+' and a '-' face, as
+  /// darts in the '+' faces, in order. False when they do not form a single loop.
+  bool loopBetweenSides(std::uint32_t c, const Sides& side, std::vector<Dart>& ordered) const {
     const auto faces2 = facesOfCell(c);
     std::unordered_map<const void*, int> faceSide; // forward dart -> side of its face
     for (const auto& face : faces2) {
       int s = 0;
       for (Dart f : face)
-        if (side[m.particleOf(f)] != 0)
-          s = side[m.particleOf(f)];
+        if (side.at(m.particleOf(f)) != 0)
+          s = side.at(m.particleOf(f));
       for (Dart f : face) {
         faceSide[&*f] = s;
         faceSide[&*lcc.alpha<0>(f)] = s;
@@ -829,16 +1013,16 @@ struct Cutter::Impl {
         if (faceSide[&*f] <= 0)
           continue;
         const Dart g = lcc.alpha<0>(f);
-        if (side[m.particleOf(f)] != 0 || side[m.particleOf(g)] != 0)
+        if (side.at(m.particleOf(f)) != 0 || side.at(m.particleOf(g)) != 0)
           continue;
         if (faceSide[&*lcc.alpha<2>(f)] >= 0)
           continue;
         loop.push_back(f);
       }
     if (loop.size() < 3)
-      return CellState::Skipped;
+      return false;
     // Order the loop: from dart f (at a, edge a-b in a '+' face) the next loop edge starts at b.
-    std::vector<Dart> ordered{loop[0]};
+    ordered = {loop[0]};
     std::vector<bool> used(loop.size(), false);
     used[0] = true;
     while (ordered.size() < loop.size()) {
@@ -851,17 +1035,9 @@ struct Cutter::Impl {
           found = true;
         }
       if (!found)
-        return CellState::Skipped; // not a single loop
+        return false; // not a single loop
     }
-    if (m.particleOf(lcc.alpha<0>(ordered.back())) != m.particleOf(ordered.front()))
-      return CellState::Skipped;
-
-    // 4) Split the cell: two new polygons along the loop, not sewn to each other.
-    const std::uint32_t newCell = splitVolume(c, ordered, change);
-    // 5) Embeddings of both parts and of every cell that gained a vertex.
-    touched.push_back(c);
-    touched.push_back(newCell);
-    return CellState::Split;
+    return m.particleOf(lcc.alpha<0>(ordered.back())) == m.particleOf(ordered.front());
   }
 
   /// Removes the mass contributions of every cell that the coming edge splits will touch.
@@ -883,8 +1059,9 @@ struct Cutter::Impl {
   std::vector<std::uint32_t> orbitTouched; ///< cells that now hold a newly split-off particle
 
   /// Splits cell c along the ordered loop (darts in '+' faces). The '-' part becomes a new
-  /// cell. Both new faces are cut walls. Returns the new cell id.
-  std::uint32_t splitVolume(std::uint32_t c, const std::vector<Dart>& loop, CutChange& change) {
+  /// cell. For a @p wall split both new faces are cut walls; otherwise they are sewn to each
+  /// other (an inner face). Returns the new cell id.
+  std::uint32_t splitVolume(std::uint32_t c, const std::vector<Dart>& loop, bool wall, CutChange& change) {
     const std::size_t n = loop.size();
     // Polygon A closes the '+' part, polygon B the '-' part. For loop edge k (x = loop[k] at
     // w_k, y = alpha2(x) in the '-' face): A gets darts aK (at w_k) and aK' (at w_k+1)
@@ -893,7 +1070,7 @@ struct Cutter::Impl {
     std::vector<Dart> xs(loop), ys(n);
     for (std::size_t k = 0; k < n; ++k)
       ys[k] = lcc.alpha<2>(xs[k]);
-    const bool cut = true;
+    const bool cut = wall;
     for (std::size_t k = 0; k < n; ++k) {
       a0[k] = lcc.create_dart();
       a1[k] = lcc.create_dart();
@@ -910,8 +1087,8 @@ struct Cutter::Impl {
       lcc.basic_link_alpha<0>(b0[k], b1[k]);
       setFlags(a0[k], !lcc.is_marked(x, m.forwardMark), cut);
       setFlags(a1[k], !lcc.is_marked(x0, m.forwardMark), cut);
-      setFlags(b0[k], !lcc.is_marked(y, m.forwardMark), cut, true);
-      setFlags(b1[k], !lcc.is_marked(y0, m.forwardMark), cut, true);
+      setFlags(b0[k], !lcc.is_marked(y, m.forwardMark), cut, wall);
+      setFlags(b1[k], !lcc.is_marked(y0, m.forwardMark), cut, wall);
       for (auto [nd, od] : {std::pair{a0[k], x}, {a1[k], x0}, {b0[k], y}, {b1[k], y0}}) {
         lcc.set_dart_attribute<0>(nd, lcc.attribute<0>(od));
         lcc.set_dart_attribute<1>(nd, lcc.attribute<1>(od));
@@ -922,6 +1099,10 @@ struct Cutter::Impl {
       const std::size_t next = (k + 1) % n;
       lcc.basic_link_alpha<1>(a1[k], a0[next]);
       lcc.basic_link_alpha<1>(b1[k], b0[next]);
+      if (!wall) {
+        lcc.basic_link_alpha<3>(a0[k], b0[k]);
+        lcc.basic_link_alpha<3>(a1[k], b1[k]);
+      }
     }
     // The '-' part gets a new volume attribute.
     const std::uint32_t nc = std::uint32_t(m.cellVolume.size());
@@ -936,6 +1117,8 @@ struct Cutter::Impl {
     m.cellAttr[c]->set_dart(a0[0]);
     change.newCells.push_back(nc);
     change.newCellSource.push_back(c);
+    if (!wall)
+      return nc; // the parts stay sewn: no orbit falls apart
     ++change.splitCells;
     ++change.dissociatedFaces;
     // Orbits of the loop's vertices and edges: each may have fallen apart.
@@ -996,6 +1179,10 @@ struct Cutter::Impl {
         if (!m.cellAlive[c])
           continue;
         const CellState s = trySplitPasses(c, change, touched);
+        for (std::uint32_t part : waitingParts)
+          pending.insert(part);
+        change.waitingCells += waitingParts.size();
+        waitingParts.clear();
         if (s == CellState::Waiting) {
           pending.insert(c);
           ++change.waitingCells;

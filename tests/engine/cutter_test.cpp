@@ -1,11 +1,15 @@
 #include "incise/engine/cutter.h"
 
+#include <cmath>
+
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 using namespace incise::engine;
 
 namespace {
+
+const double kPi = std::acos(-1.0);
 
 /// A slab of nx x ny x nz unit hexahedra, corner at the origin.
 struct Slab {
@@ -51,6 +55,74 @@ void expectHealthy(const TissueMap& map, double mass0) {
   EXPECT_TRUE(v.positiveVolumes) << all;
   EXPECT_LT(v.massRelativeError, 1e-9) << all;
   EXPECT_NEAR(map.totalMass(), mass0, 1e-9 * mass0);
+}
+
+/// Area of one side of the cut walls (the faces tagged CutWall).
+double cutWallArea(const TissueMap& map) {
+  const SurfaceMesh s = map.boundary();
+  double area = 0;
+  for (std::size_t t = 0; t < s.triangles.size(); ++t) {
+    if (s.triangleTag[t] != std::uint8_t(FaceTag::CutWall))
+      continue;
+    const auto& tri = s.triangles[t];
+    area += 0.5 * (s.positions[tri[1]] - s.positions[tri[0]]).cross(s.positions[tri[2]] - s.positions[tri[0]]).norm();
+  }
+  return area;
+}
+
+/// Area of the swept triangles inside the box [lo, hi] (each clipped to the box).
+double sweptAreaInBox(const std::vector<std::vector<SweptTriangle>>& steps, const Eigen::Vector3d& lo,
+                      const Eigen::Vector3d& hi) {
+  double area = 0;
+  for (const auto& step : steps)
+    for (const SweptTriangle& t : step) {
+      std::vector<Eigen::Vector3d> poly(t.begin(), t.end());
+      for (int axis = 0; axis < 3; ++axis)
+        for (int sense : {1, -1}) {
+          const double bound = sense > 0 ? lo[axis] : hi[axis];
+          auto inside = [&](const Eigen::Vector3d& p) { return sense * (p[axis] - bound) >= 0; };
+          std::vector<Eigen::Vector3d> out;
+          for (std::size_t k = 0; k < poly.size(); ++k) {
+            const Eigen::Vector3d &a = poly[k], &b = poly[(k + 1) % poly.size()];
+            if (inside(a))
+              out.push_back(a);
+            if (inside(a) != inside(b))
+              out.push_back(a + (b - a) * ((bound - a[axis]) / (b[axis] - a[axis])));
+          }
+          poly = std::move(out);
+        }
+      for (std::size_t k = 1; k + 1 < poly.size(); ++k)
+        area += 0.5 * (poly[k] - poly[0]).cross(poly[k + 1] - poly[0]).norm();
+    }
+  return area;
+}
+
+/// The swept surface of a straight blade edge (from the path point down along @p edge)
+/// carried along a polyline path, one step per segment.
+std::vector<std::vector<SweptTriangle>> pathSweep(const std::vector<Eigen::Vector3d>& path,
+                                                  const Eigen::Vector3d& edge) {
+  std::vector<std::vector<SweptTriangle>> out;
+  for (std::size_t k = 0; k + 1 < path.size(); ++k)
+    out.push_back(quad(path[k], path[k] + edge, path[k + 1] + edge, path[k + 1]));
+  return out;
+}
+
+/// Cuts a fresh slab step by step, checking the map after every step; returns the cut
+/// walls' area.
+double cutWallAreaAfter(const Slab& slab, const std::vector<std::vector<SweptTriangle>>& steps, CutMode mode,
+                        std::size_t* frontCells = nullptr, std::size_t* frontSnaps = nullptr) {
+  TissueMap map = slab.build();
+  const double mass0 = map.totalMass();
+  Cutter cutter(map, CutSettings{mode});
+  for (const auto& s : steps) {
+    const CutChange ch = cutter.cut(s);
+    if (frontCells)
+      *frontCells += ch.frontCells;
+    if (frontSnaps)
+      *frontSnaps += ch.frontSnaps;
+    expectHealthy(map, mass0);
+  }
+  return cutWallArea(map);
 }
 
 struct CutOutcome {
@@ -110,26 +182,88 @@ TEST(Cutter, SplitModeCutsAtTheBladeNotAtCellFaces) {
   EXPECT_NEAR(frontArea, 5 * 3, 1e-9);    // one side, tagged CutWall
 }
 
-TEST(Cutter, ManySmallStepsGiveTheSameTopologyAsOne) {
+TEST(Cutter, ManySmallStepsGiveTheSameCutWallsAsOne) {
+  // The blade's floor (z = 2.5) lies inside cells; 100 steps end inside cells too.
   const Slab slab(8, 6, 3);
-  const CutOutcome one = cutSlab(slab, planeSweep(4.3, -1, 7, -1, 2.5, 1), CutMode::Split, false);
-  const CutOutcome many = cutSlab(slab, planeSweep(4.3, -1, 7, -1, 2.5, 100), CutMode::Split, false);
-  EXPECT_EQ(one.cells, many.cells);
-  EXPECT_EQ(one.particles, many.particles);
-  EXPECT_EQ(one.darts, many.darts);
-  EXPECT_EQ(one.pieces, 1u); // a partial-depth cut leaves one piece
+  std::size_t fronts = 0;
+  const double one = cutWallAreaAfter(slab, planeSweep(4.3, -1, 7, -1, 2.5, 1), CutMode::Split, &fronts);
+  EXPECT_EQ(fronts, 6u); // the cells along the floor
+  const double many = cutWallAreaAfter(slab, planeSweep(4.3, -1, 7, -1, 2.5, 100), CutMode::Split);
+  EXPECT_NEAR(one, 6 * 2.5, 1e-9);
+  EXPECT_NEAR(many, one, 1e-9);
+  const CutOutcome o = cutSlab(slab, planeSweep(4.3, -1, 7, -1, 2.5, 100), CutMode::Split, false);
+  EXPECT_EQ(o.pieces, 1u); // a partial-depth cut leaves one piece
 }
 
-TEST(Cutter, PartialCutWaitsUntilTheFrontCrossesACell) {
+TEST(Cutter, PartialCutReachesTheFrontAndGoesOnFromIt) {
   const Slab slab(8, 6, 3);
   TissueMap map = slab.build();
+  const double mass0 = map.totalMass();
   Cutter cutter(map, CutSettings{CutMode::Split});
-  // The front stops in the middle of cells at y = 2.5: those cells wait.
+  // The front stops in the middle of cells at y = 2.5: those cells are cut up to it.
   const CutChange ch = cutter.cut(planeSweep(4.3, -1, 2.5, -1, 4, 1).front());
-  EXPECT_EQ(ch.splitCells, 2u * 3u);
-  EXPECT_EQ(ch.waitingCells, 3u);
+  EXPECT_EQ(ch.frontCells, 3u);
+  EXPECT_EQ(ch.splitCells, 2u * 3u + 3u);
+  EXPECT_EQ(ch.waitingCells, 0u);
+  EXPECT_EQ(ch.topology.newCells.size(), ch.newCells.size());
+  expectHealthy(map, mass0);
+  EXPECT_NEAR(cutWallArea(map), 2.5 * 3, 1e-9);
+  // Further on, the part ahead of the front is cut from it, and the next cell up to y = 3.5.
   const CutChange more = cutter.cut(planeSweep(4.3, 2.5, 3.5, -1, 4, 1).front());
-  EXPECT_EQ(more.splitCells, 3u);
+  EXPECT_EQ(more.frontCells, 3u);
+  EXPECT_EQ(more.splitCells, 3u + 3u);
+  expectHealthy(map, mass0);
+  EXPECT_NEAR(cutWallArea(map), 3.5 * 3, 1e-9);
+  EXPECT_EQ(cutter.countPieces(), 1u);
+}
+
+TEST(Cutter, ObliqueBladeOnAnOffLatticePathCutsTheSweptArea) {
+  // A blade tilted 25 degrees from the vertical, 2.7 deep, on a path at 20 degrees to x.
+  const Slab slab(12, 10, 5);
+  const double a = 20 * kPi / 180, tilt = 25 * kPi / 180;
+  const Eigen::Vector3d dir(std::cos(a), std::sin(a), 0), side(-std::sin(a), std::cos(a), 0);
+  const Eigen::Vector3d edge = (-std::cos(tilt) * Eigen::Vector3d::UnitZ() + std::sin(tilt) * side) * (2.7 + 1) / std::cos(tilt);
+  std::vector<Eigen::Vector3d> path;
+  for (int k = 0; k <= 9; ++k)
+    path.push_back(Eigen::Vector3d(1.3, 2.1, 6) + dir * (1.05 * k));
+  const auto steps = pathSweep(path, edge);
+  const double swept = sweptAreaInBox(steps, Eigen::Vector3d::Zero(), Eigen::Vector3d(12, 10, 5));
+  ASSERT_GT(swept, 20.0);
+  std::size_t fronts = 0;
+  const double many = cutWallAreaAfter(slab, steps, CutMode::Split, &fronts);
+  EXPECT_GT(fronts, 0u);
+  EXPECT_NEAR(many, swept, 0.01 * swept);
+  // The same sweep in one step gives the same walls.
+  std::vector<SweptTriangle> all;
+  for (const auto& s : steps)
+    all.insert(all.end(), s.begin(), s.end());
+  const double one = cutWallAreaAfter(slab, {all}, CutMode::Split);
+  EXPECT_NEAR(one, many, 1e-3 * swept);
+}
+
+TEST(Cutter, CurvedPathAtAnOffLatticeDepthCutsTheSweptArea) {
+  // A vertical blade 2.35 deep along a quarter circle of radius 6, in 30 steps.
+  const Slab slab(10, 10, 4);
+  std::vector<Eigen::Vector3d> path;
+  for (int k = 0; k <= 30; ++k) {
+    const double t = 0.5 * kPi * k / 30.0;
+    path.push_back(Eigen::Vector3d(1.2 + 6 * std::sin(t), 2.7 + 6 * std::cos(t), 5));
+  }
+  const auto steps = pathSweep(path, Eigen::Vector3d(0, 0, -(1 + 2.35)));
+  const double swept = sweptAreaInBox(steps, Eigen::Vector3d::Zero(), Eigen::Vector3d(10, 10, 4));
+  ASSERT_GT(swept, 15.0);
+  const double area = cutWallAreaAfter(slab, steps, CutMode::Split);
+  EXPECT_NEAR(area, swept, 0.01 * swept);
+}
+
+TEST(Cutter, AFrontNextToALatticeFaceSnapsToIt) {
+  // The floor at z = 1.02, a fiftieth of a cell above the lattice plane z = 1.
+  const Slab slab(6, 4, 3);
+  std::size_t fronts = 0, snaps = 0;
+  const double area = cutWallAreaAfter(slab, planeSweep(3.4, -1, 5, 4, 1.02, 1), CutMode::Split, &fronts, &snaps);
+  EXPECT_EQ(fronts, 0u); // no sliver cell below the floor
+  EXPECT_GT(snaps, 0u);
+  EXPECT_NEAR(area, 4 * 2, 1e-9); // cut down to z = 1
 }
 
 TEST(Cutter, BladeAlongLatticeFaces) {

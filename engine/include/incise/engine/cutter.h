@@ -5,8 +5,13 @@
 //  - split (default): a cell that the swept surface separates is split along it: vertices are
 //    inserted where cell edges cross the surface, the faces are split between them, the cell
 //    is split by the new polygon and that polygon dissociated (both sides become cut walls).
-//    A cell the cut front has entered but not yet crossed stays whole until it is crossed, so
-//    cutting in many small steps or in one gives the same topology.
+//    Where the swept surface ends inside a cell (at the floor of the cut, at the blade's tip
+//    or heel, where a step ended), the cell is first split by a front: the plane through the
+//    surface's boundary edge, perpendicular to the surface, its new face left sewn. The part
+//    behind the front is then split by the surface as above. When the blade goes further,
+//    the part ahead is cut the same way from that front, so cutting in many small steps or
+//    in one gives the same cut walls (the many-step cut has more, smaller cells). A front
+//    closer than minEdgeFraction of a cell to a vertex passes through the vertex.
 //  - snap: only existing faces are dissociated, those whose dual segment (between the two
 //    cells' centroids) crosses the swept surface. Cheaper; staircase error O(h).
 // After a dissociation the vertex and edge orbits of the face are checked: an orbit that fell
@@ -52,10 +57,12 @@ struct CutChange {
   std::size_t splitCells = 0;                  ///< cells split by the blade (split mode)
   std::size_t waitingCells = 0;                ///< cells entered but not yet crossed
   std::size_t skippedCells = 0;                ///< crossed cells whose cut pattern is not supported
+  std::size_t frontCells = 0;                  ///< cells split at a front (split mode)
+  std::size_t frontSnaps = 0;                  ///< vertices a front passed too close to, taken onto it
   /// The same change as remap tables, for Solver::applyTopologyChange (the map's body is
   /// already updated in place when the cutter returns).
   TopologyChange topology;
-  bool topologyChanged() const { return dissociatedFaces > 0 || !removedCells.empty(); }
+  bool topologyChanged() const { return dissociatedFaces > 0 || !removedCells.empty() || !newCells.empty(); }
 };
 
 /// Cuts one TissueMap. Holds spatial indices of the cells and of the swept surface so far.
