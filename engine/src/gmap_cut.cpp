@@ -58,6 +58,7 @@ struct Cutter::Impl {
   std::vector<SweptTriangle> swept;
   std::vector<Eigen::Vector3d> sweptNormal; ///< unit normals, oriented consistently
   std::vector<std::uint32_t> sweptStep;     ///< the cut() call that added each triangle
+  std::vector<Eigen::Vector3d> sweptLo, sweptHi; ///< bounding box of each triangle
   std::uint32_t stepCounter = 0;
   /// Only swept triangles from steps in [activeLo, activeHi] take part in side and crossing
   /// tests: one pass of the blade at a time (a later pass near an earlier cut is a new sheet).
@@ -360,36 +361,53 @@ struct Cutter::Impl {
     sweptNormal.push_back(n);
     sweptStep.push_back(stepCounter);
     Eigen::Vector3d lo = t[0].cwiseMin(t[1]).cwiseMin(t[2]), hi = t[0].cwiseMax(t[1]).cwiseMax(t[2]);
+    sweptLo.push_back(lo);
+    sweptHi.push_back(hi);
     forBuckets(lo, hi, [&](std::int64_t k) { sweptGrid[k].push_back(id); });
   }
 
   /// Swept triangles whose bucket is near p (within one bucket).
+  /// Calls f once for each swept triangle of the active pass in the buckets that the box
+  /// [lo, hi] covers; with @p overlapOnly, only for those whose own box overlaps [lo, hi].
   template <class F>
-  void forSweptNear(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, F&& f) const {
-    std::vector<std::uint32_t> ids;
+  void forSweptNear(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, F&& f, bool overlapOnly = false) const {
+    ++visit;
+    sweptVisit.resize(swept.size(), 0);
     forBuckets(lo, hi, [&](std::int64_t k) {
       auto it = sweptGrid.find(k);
-      if (it != sweptGrid.end())
-        ids.insert(ids.end(), it->second.begin(), it->second.end());
+      if (it == sweptGrid.end())
+        return;
+      for (std::uint32_t id : it->second) {
+        if (sweptVisit[id] == visit)
+          continue;
+        sweptVisit[id] = visit;
+        if (sweptStep[id] < activeLo || sweptStep[id] > activeHi)
+          continue;
+        if (!overlapOnly || ((sweptLo[id].array() <= hi.array()).all() && (sweptHi[id].array() >= lo.array()).all()))
+          f(id);
+      }
     });
-    std::sort(ids.begin(), ids.end());
-    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
-    for (std::uint32_t id : ids)
-      if (sweptStep[id] >= activeLo && sweptStep[id] <= activeHi)
-        f(id);
   }
+  mutable std::vector<std::uint64_t> sweptVisit; ///< per swept triangle: the last search that met it
+  mutable std::uint64_t visit = 0;
 
   /// Signed distance to the swept surface (nearest triangle's oriented plane side), and
   /// whether any swept triangle is within reach.
   double signedDistance(const Eigen::Vector3d& p, bool* near = nullptr, double* toPlane = nullptr) const {
     double best = INFINITY, sign = 1;
+    std::uint32_t bestId = 0;
     const Eigen::Vector3d r = Eigen::Vector3d::Constant(bucket);
     forSweptNear(p - r, p + r, [&](std::uint32_t id) {
+      // A triangle whose box is farther than the best so far cannot be nearer.
+      const Eigen::Vector3d gap = (sweptLo[id] - p).cwiseMax(p - sweptHi[id]).cwiseMax(0.0);
+      if (gap.squaredNorm() > best * best)
+        return;
       const SweptTriangle& t = swept[id];
       const Eigen::Vector3d q = closestPointOnTriangle(p, t[0], t[1], t[2]);
       const double d = (p - q).norm();
-      if (d < best) {
+      if (d < best || (d == best && id < bestId)) { // ties to the oldest triangle
         best = d;
+        bestId = id;
         sign = (p - t[0]).dot(sweptNormal[id]) >= 0 ? 1 : -1;
         if (toPlane)
           *toPlane = (p - t[0]).dot(sweptNormal[id]);
@@ -403,11 +421,14 @@ struct Cutter::Impl {
   /// First crossing parameter of segment p-q with the swept surface, or negative.
   double crossing(const Eigen::Vector3d& p, const Eigen::Vector3d& q) const {
     double best = -1;
-    forSweptNear(p.cwiseMin(q), p.cwiseMax(q), [&](std::uint32_t id) {
-      const double t = segmentTriangle(p, q, swept[id]);
-      if (t >= 0 && (best < 0 || t < best))
-        best = t;
-    });
+    forSweptNear(
+        p.cwiseMin(q), p.cwiseMax(q),
+        [&](std::uint32_t id) {
+          const double t = segmentTriangle(p, q, swept[id]);
+          if (t >= 0 && (best < 0 || t < best))
+            best = t;
+        },
+        true);
     return best;
   }
 
@@ -734,6 +755,8 @@ struct Cutter::Impl {
     const Eigen::Vector3d r = Eigen::Vector3d::Constant(h);
     forSweptNear(lo - r, hi + r, [&](std::uint32_t id) {
       const SweptTriangle& t = swept[id];
+      if (((sweptLo[id] - x).cwiseMax(x - sweptHi[id]).cwiseMax(0.0)).squaredNorm() > best * best)
+        return;
       for (int k = 0; k < 3; ++k) {
         const Eigen::Vector3d &a = t[k], &b = t[(k + 1) % 3];
         if (sweptEdges.count({pointKey(b), pointKey(a)}))
