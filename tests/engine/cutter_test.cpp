@@ -266,6 +266,17 @@ TEST(Cutter, AFrontNextToALatticeFaceSnapsToIt) {
   EXPECT_NEAR(area, 4 * 2, 1e-9); // cut down to z = 1
 }
 
+TEST(Cutter, SnapModeRoundsTheFloorAndTheEndsToTheNearestLatticeFace) {
+  // The slab's top is z = 3. Floors 1.4 and 1.6 deep round to 1 and 2 cells; a blade from
+  // y = 0.6 to 4.4 rounds to the lattice planes y = 1 and y = 4.
+  const Slab slab(6, 5, 3);
+  for (const auto& [floor, depth] : {std::pair{1.6, 1.0}, std::pair{1.4, 2.0}}) {
+    SCOPED_TRACE(floor);
+    const double area = cutWallAreaAfter(slab, planeSweep(3.4, 0.6, 4.4, 4, floor, 6), CutMode::Snap);
+    EXPECT_NEAR(area, 3 * depth, 1e-9);
+  }
+}
+
 TEST(Cutter, BladeAlongLatticeFaces) {
   const Slab slab(6, 4, 3);
   for (CutMode mode : {CutMode::Split, CutMode::Snap}) {
