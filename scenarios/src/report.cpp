@@ -152,7 +152,8 @@ json toJson(const RunReport& r) {
   j["cut"] = cut;
   if (r.excision)
     j["excision"] = {{"removed_cells", r.excision->removedCells},
-                     {"removed_volume_mm3", r.excision->removedVolumeMm3}};
+                     {"removed_volume_mm3", r.excision->removedVolumeMm3},
+                     {"removed_mass_g", r.excision->removedMassG}};
   const TopologySection& t = r.topology;
   j["topology"] = {{"cells", t.cells},
                    {"darts", t.darts},

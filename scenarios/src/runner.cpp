@@ -451,6 +451,7 @@ void exciseRegion(const Scenario& sc, engine::Simulation& sim, RunReport& report
         volumeInOut[piece[c]].first > 0.5 * volumeInOut[piece[c]].second) {
       doomed.push_back(c);
       section.removedVolumeMm3 += cellVolume[c];
+      section.removedMassG += sim.map().materials()[sim.map().cellTissues()[c]].density * cellVolume[c];
     }
   section.removedCells = sim.excise(doomed).removedCells.size();
   report.excision = section;

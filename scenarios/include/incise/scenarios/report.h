@@ -64,6 +64,7 @@ UncutArea uncutArea(const SurfaceDistance& fidelity);
 struct ExcisionSection {
   std::size_t removedCells = 0;
   double removedVolumeMm3 = 0;
+  double removedMassG = 0; ///< density x volume of the removed cells
 };
 
 struct TopologySection {
