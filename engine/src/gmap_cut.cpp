@@ -418,6 +418,26 @@ struct Cutter::Impl {
     return std::isfinite(best) ? sign * best : INFINITY;
   }
 
+  /// signedDistance of particle p's rest position, kept for the rest of the step (the swept
+  /// surface is complete before any cell is cut, and a particle never moves at rest) while
+  /// every pass of the blade takes part.
+  double particleDistance(std::uint32_t p, bool& near, double& toPlane) const {
+    const bool allPasses = activeLo == 0 && activeHi == 0xffffffffu;
+    if (allPasses) {
+      const auto it = distanceCache.find(p);
+      if (it != distanceCache.end()) {
+        near = it->second[2] != 0;
+        toPlane = it->second[1];
+        return it->second[0];
+      }
+    }
+    const double d = signedDistance(m.rest[p], &near, &toPlane);
+    if (allPasses)
+      distanceCache[p] = {d, toPlane, near ? 1.0 : 0.0};
+    return d;
+  }
+  mutable std::unordered_map<std::uint32_t, std::array<double, 3>> distanceCache; ///< this step's
+
   /// First crossing parameter of segment p-q with the swept surface, or negative.
   double crossing(const Eigen::Vector3d& p, const Eigen::Vector3d& q) const {
     double best = -1;
@@ -855,7 +875,7 @@ struct Cutter::Impl {
     for (std::uint32_t p : cellVertices(c)) {
       bool near = false;
       double plane = 0;
-      const double d = signedDistance(m.rest[p], &near, &plane);
+      const double d = particleDistance(p, near, plane);
       anyNear |= near;
       dist[p] = plane; // to the plane of the nearest swept triangle: the sheet continued
       int s = d >= 0 ? 1 : -1;
@@ -1192,6 +1212,7 @@ struct Cutter::Impl {
       });
     }
     pending.clear();
+    distanceCache.clear();
     std::vector<std::uint32_t> touched;
     if (settings.mode == CutMode::Snap) {
       for (std::uint32_t c : candidates)
