@@ -839,7 +839,25 @@ struct Cutter::Impl {
   /// part by the sheet as far as the sheet reaches.
   CellState splitAtFront(std::uint32_t c, const Front& f, Sides& fside, CutChange& change,
                          std::vector<std::uint32_t>& touched, int depth) {
-    const Crossings cross = crossingsBySides(facesOfCell(c), fside, [&](std::uint32_t p) { return (m.rest[p] - f.o).dot(f.n); });
+    Crossings cross = crossingsBySides(facesOfCell(c), fside, [&](std::uint32_t p) { return (m.rest[p] - f.o).dot(f.n); });
+    // A front vertex within the sliver tolerance of the sheet would pull the cut onto it: put
+    // it where the sheet's plane crosses that edge instead (the front face need not be flat).
+    const double near = (settings.minEdgeFraction * 1.01 + 1e-6) * h;
+    for (auto& [e, x] : cross) {
+      const std::uint32_t a = m.particleOf(x.dart), b = m.particleOf(lcc.alpha<0>(x.dart));
+      const Eigen::Vector3d &p = m.rest[a], &q = m.rest[b];
+      const double d = std::abs(signedDistance(p + x.t * (q - p)));
+      if (!(d < near && d > 1e-9 * h))
+        continue;
+      bool reached = false;
+      double da = 0, db = 0;
+      particleDistance(a, reached, da);
+      particleDistance(b, reached, db);
+      if ((da > 0) != (db > 0) && std::abs(da - db) > 0) {
+        x.t = std::clamp(da / (da - db), settings.minEdgeFraction, 1.0 - settings.minEdgeFraction);
+        ++change.frontSnaps;
+      }
+    }
     const std::int64_t behind = splitBySides(c, fside, cross, false, change, touched);
     if (behind < 0)
       return CellState::Waiting;

@@ -146,10 +146,11 @@ TEST(RunDeterminism, ThreadCountDoesNotChangeTheReport) {
 
 class RunStepSize : public ::testing::TestWithParam<std::string> {};
 
-// The same blade path cut in 100 steps and in one: the split-mode cutter keeps a cell whole
-// until the front has crossed it, so the final topology cannot depend on how the sweep was
-// divided; in snap mode a face is cut when its dual segment crosses the union of the sweep.
-TEST_P(RunStepSize, HundredStepsAndOneStepGiveTheSameTopology) {
+// The same blade path cut in 100 steps and in one. In snap mode a face is cut when its dual
+// segment crosses the union of the sweep, so the topology cannot depend on how the sweep was
+// divided. In split mode every step cuts up to where the blade stopped, leaving that front's
+// face inside the cells: more, smaller cells, but the same cut walls and pieces.
+TEST_P(RunStepSize, HundredStepsAndOneStepGiveTheSameCut) {
   const fs::path dir = testDir();
   SlabCut cut;
   cut.phantom = "phantom:slab?x=30&y=20&z=10&spacing=1";
@@ -163,12 +164,21 @@ TEST_P(RunStepSize, HundredStepsAndOneStepGiveTheSameTopology) {
   EXPECT_EQ(many["timing"]["steps"], 100);
   EXPECT_EQ(once["timing"]["steps"], 1);
   ASSERT_GT(many["cut"]["dissociated_faces"].get<int>(), 0);
-  for (const char* k : {"cells", "darts", "particles", "edges", "boundary_faces", "pieces"})
-    EXPECT_EQ(many["topology"][k], once["topology"][k]) << k;
-  EXPECT_EQ(many["cut"]["split_cells"], once["cut"]["split_cells"]);
-  EXPECT_EQ(many["cut"]["dissociated_faces"], once["cut"]["dissociated_faces"]);
+  EXPECT_EQ(many["topology"]["pieces"], once["topology"]["pieces"]);
+  if (GetParam() == "snap") {
+    for (const char* k : {"cells", "darts", "particles", "edges", "boundary_faces"})
+      EXPECT_EQ(many["topology"][k], once["topology"][k]) << k;
+    EXPECT_EQ(many["cut"]["split_cells"], once["cut"]["split_cells"]);
+    EXPECT_EQ(many["cut"]["dissociated_faces"], once["cut"]["dissociated_faces"]);
+  } else {
+    EXPECT_GT(many["topology"]["cells"].get<int>(), once["topology"]["cells"].get<int>());
+  }
   EXPECT_NEAR(many["cut"]["achieved_area_mm2"].get<double>(),
               once["cut"]["achieved_area_mm2"].get<double>(), 1e-6);
+  const auto& a = many["cut"]["accuracy"];
+  const auto& b = once["cut"]["accuracy"];
+  EXPECT_NEAR(a["hausdorff_mm"].get<double>(), b["hausdorff_mm"].get<double>(), 1e-6);
+  EXPECT_NEAR(a["depth_error_mm"]["max_abs"].get<double>(), b["depth_error_mm"]["max_abs"].get<double>(), 1e-6);
 }
 
 INSTANTIATE_TEST_SUITE_P(Modes, RunStepSize, ::testing::Values("split", "snap"));
