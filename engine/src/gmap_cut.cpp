@@ -853,8 +853,12 @@ struct Cutter::Impl {
       double da = 0, db = 0;
       particleDistance(a, reached, da);
       particleDistance(b, reached, db);
-      if ((da > 0) != (db > 0) && std::abs(da - db) > 0) {
-        x.t = std::clamp(da / (da - db), settings.minEdgeFraction, 1.0 - settings.minEdgeFraction);
+      if ((da > 0) == (db > 0) || !(std::abs(da - db) > 0))
+        continue;
+      // Only a small move: the new place must stay as close to the front as to the sheet.
+      const double t = std::clamp(da / (da - db), settings.minEdgeFraction, 1.0 - settings.minEdgeFraction);
+      if (std::abs((p + t * (q - p) - f.o).dot(f.n)) < near) {
+        x.t = t;
         ++change.frontSnaps;
       }
     }
