@@ -35,3 +35,9 @@ endforeach()
 if(INCISE_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()
+
+# End to end: assets/deploy/slurm/submit.sh on a one-node Slurm cluster that the script starts
+# (needs root and Debian's slurm-wlm and munge; skips with 77 where they are missing).
+add_test(NAME SlurmSweep
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deploy/slurm_test.sh $<TARGET_FILE:incise>)
+set_tests_properties(SlurmSweep PROPERTIES SKIP_RETURN_CODE 77 LABELS slurm TIMEOUT 600)

@@ -13,11 +13,16 @@ if [ $# -lt 3 ] || [ "$3" != "--" ]; then
 fi
 shards=$1 dir=$2
 shift 3
-case "$shards" in ''|*[!0-9]*) echo "$0: SHARDS must be a whole number" >&2; exit 2 ;; esac
+case "$shards" in ''|*[!0-9]*|0) echo "$0: SHARDS must be a whole number from 1" >&2; exit 2 ;; esac
 here=$(cd "$(dirname "$0")" && pwd)
 mkdir -p "$dir"
+# --parsable prints "ID" or, on a multi-cluster setup, "ID;CLUSTER"; --dependency wants the ID.
 array=$(sbatch --parsable --array=0-$((shards - 1)) --output="$dir/shard-%a.log" \
   "$here/sweep.sbatch" "$shards" "$dir" "$@")
-sbatch --parsable --dependency=afterok:"$array" --output="$dir/merge.log" \
-  "$here/merge.sbatch" "$shards" "$dir"
-echo "submitted array $array ($shards shards) and its merge; results in $dir/sweep"
+array=${array%%;*}
+# A failed shard makes afterok unsatisfiable; without --kill-on-invalid-dep the merge would stay
+# pending (DependencyNeverSatisfied) until someone cancels it.
+merge=$(sbatch --parsable --dependency=afterok:"$array" --kill-on-invalid-dep=yes \
+  --output="$dir/merge.log" "$here/merge.sbatch" "$shards" "$dir")
+merge=${merge%%;*}
+echo "submitted array $array ($shards shards) and merge $merge; results in $dir/sweep"
