@@ -52,8 +52,11 @@ TEST(SweepCommand, FinerCellsComeCloserAndEveryRunIsARow) {
   EXPECT_EQ(rows[2]["vs_reference"]["displacement_rms_mm"].get<double>(), 0.0);
   EXPECT_GT(rows[0]["vs_reference"]["surface_mean_mm"].get<double>(), 0.0);
   EXPECT_GT(rows[0]["vs_reference"]["displacement_rms_mm"].get<double>(), 0.0);
-  // Finer cells, a cut closer to the blade.
-  EXPECT_LT(rows[2]["own"]["fidelity_hd95_mm"].get<double>(), rows[0]["own"]["fidelity_hd95_mm"].get<double>());
+  // Finer cells, a snapped cut closer to the blade; a split cut follows it at either size.
+  auto hd95 = [&](std::size_t i) { return rows[i]["own"]["fidelity_hd95_mm"].get<double>(); };
+  EXPECT_LT(hd95(3), hd95(1));
+  EXPECT_LT(hd95(0), hd95(1));
+  EXPECT_LT(hd95(2), hd95(3));
   EXPECT_FALSE(sweep["recommendation"]["text"].get<std::string>().empty());
   const std::string csv = readText(dir / "sw" / "sweep.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 5);
