@@ -2,6 +2,7 @@
 // This is one of the few translation units that include CGAL.
 
 #include <algorithm>
+#include <functional>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -458,6 +459,7 @@ TissueMap TissueMap::fromLattice(const LatticeFieldView& field, const MeshOption
   Impl& m = *map.impl_;
   m.materials = options.materials.empty() ? std::vector<Material>{Material{}} : options.materials;
   m.cellSize = (lin.col(0).norm() + lin.col(1).norm() + lin.col(2).norm()) / 3.0;
+  m.mirrored = lin.determinant() < 0;
   Mesher mesher(field, options, m);
   mesher.run(timings);
   m.rebuildBodyTopology();
@@ -552,8 +554,10 @@ SurfaceMesh TissueMap::boundary() const {
     const std::uint8_t tag = std::uint8_t(!m.lcc.is_marked(d, m.cutMark) ? FaceTag::Surface
                                           : m.lcc.is_marked(d, m.backMark) ? FaceTag::CutWallBack
                                                                            : FaceTag::CutWall);
+    // The darts' order is outward in lattice index space; a mirroring matrix reverses it.
     for (std::size_t k = 1; k + 1 < poly.size(); ++k) {
-      out.triangles.push_back({poly[0], poly[k], poly[k + 1]});
+      out.triangles.push_back(m.mirrored ? std::array<std::uint32_t, 3>{poly[0], poly[k + 1], poly[k]}
+                                         : std::array<std::uint32_t, 3>{poly[0], poly[k], poly[k + 1]});
       out.triangleTissue.push_back(tissue);
       out.triangleTag.push_back(tag);
     }
@@ -564,6 +568,60 @@ SurfaceMesh TissueMap::boundary() const {
 }
 
 const BodyDef& TissueMap::body() const { return impl_->body; }
+
+namespace {
+
+/// Whether @p s is a closed manifold: every directed edge once and its reverse once, and
+/// every vertex's triangles one fan. Problems go to @p problem.
+bool manifoldBoundary(const SurfaceMesh& s, const std::function<void(const std::string&)>& problem) {
+  bool ok = true;
+  std::unordered_map<std::uint64_t, std::uint32_t> directed;
+  directed.reserve(s.triangles.size() * 3);
+  auto key = [](std::uint32_t a, std::uint32_t b) { return (std::uint64_t(a) << 32) | b; };
+  for (std::uint32_t t = 0; t < s.triangles.size(); ++t)
+    for (int k = 0; k < 3; ++k)
+      if (!directed.emplace(key(s.triangles[t][k], s.triangles[t][(k + 1) % 3]), t).second) {
+        ok = false;
+        problem("boundary edge used twice in the same direction");
+      }
+  for (const auto& [k, t] : directed)
+    if (!directed.count((k << 32) | (k >> 32))) {
+      ok = false;
+      problem("boundary edge with one triangle only (open surface)");
+      break;
+    }
+  if (ok) {
+    // Around vertex a, triangle (a, b, c) leads from b to c; a single cycle means one fan.
+    std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> fan(s.positions.size());
+    for (const auto& t : s.triangles)
+      for (int k = 0; k < 3; ++k)
+        fan[t[k]].push_back({t[(k + 1) % 3], t[(k + 2) % 3]});
+    for (std::size_t a = 0; a < fan.size() && ok; ++a) {
+      auto& f = fan[a];
+      std::sort(f.begin(), f.end());
+      std::uint32_t cur = f.front().first;
+      std::size_t steps = 0;
+      do {
+        auto it = std::lower_bound(f.begin(), f.end(), std::make_pair(cur, 0u));
+        if (it == f.end() || it->first != cur) {
+          ok = false;
+          break;
+        }
+        cur = it->second;
+        ++steps;
+      } while (cur != f.front().first && steps <= f.size());
+      if (steps != f.size()) {
+        ok = false;
+        problem("boundary vertex " + std::to_string(s.vertexParticle[a]) +
+                " is not manifold (its triangles form more than one fan)");
+      }
+    }
+  }
+
+  return ok;
+}
+
+} // namespace
 
 MapValidation TissueMap::validate() const {
   const Impl& m = *impl_;
@@ -627,7 +685,7 @@ MapValidation TissueMap::validate() const {
   }
 
   v.positiveVolumes = true;
-  double expectedMass = 0;
+  double expectedMass = 0, cellsVolume = 0;
   for (std::size_t c = 0; c < m.cellVolume.size(); ++c) {
     if (!m.cellAlive[c])
       continue;
@@ -636,55 +694,22 @@ MapValidation TissueMap::validate() const {
       problem("cell " + std::to_string(c) + " has volume " + std::to_string(m.cellVolume[c]));
     }
     expectedMass += m.materials[m.cellTissue[c]].density * m.cellVolume[c];
+    cellsVolume += m.cellVolume[c];
   }
   v.massRelativeError = expectedMass > 0 ? std::abs(totalMass() - expectedMass) / expectedMass : 0;
 
-  // Manifold boundary: every directed edge once and its reverse once; every vertex's
-  // triangles form one fan.
+
   const SurfaceMesh s = boundary();
-  std::unordered_map<std::uint64_t, std::uint32_t> directed;
-  directed.reserve(s.triangles.size() * 3);
-  auto key = [](std::uint32_t a, std::uint32_t b) { return (std::uint64_t(a) << 32) | b; };
-  v.manifold = true;
-  for (std::uint32_t t = 0; t < s.triangles.size(); ++t)
-    for (int k = 0; k < 3; ++k)
-      if (!directed.emplace(key(s.triangles[t][k], s.triangles[t][(k + 1) % 3]), t).second) {
-        v.manifold = false;
-        problem("boundary edge used twice in the same direction");
-      }
-  for (const auto& [k, t] : directed)
-    if (!directed.count((k << 32) | (k >> 32))) {
-      v.manifold = false;
-      problem("boundary edge with one triangle only (open surface)");
-      break;
-    }
-  if (v.manifold) {
-    // Around vertex a, triangle (a, b, c) leads from b to c; a single cycle means one fan.
-    std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> fan(s.positions.size());
-    for (const auto& t : s.triangles)
-      for (int k = 0; k < 3; ++k)
-        fan[t[k]].push_back({t[(k + 1) % 3], t[(k + 2) % 3]});
-    for (std::size_t a = 0; a < fan.size() && v.manifold; ++a) {
-      auto& f = fan[a];
-      std::sort(f.begin(), f.end());
-      std::uint32_t cur = f.front().first;
-      std::size_t steps = 0;
-      do {
-        auto it = std::lower_bound(f.begin(), f.end(), std::make_pair(cur, 0u));
-        if (it == f.end() || it->first != cur) {
-          v.manifold = false;
-          break;
-        }
-        cur = it->second;
-        ++steps;
-      } while (cur != f.front().first && steps <= f.size());
-      if (steps != f.size()) {
-        v.manifold = false;
-        problem("boundary vertex " + std::to_string(s.vertexParticle[a]) +
-                " is not manifold (its triangles form more than one fan)");
-      }
-    }
-  }
+  v.manifold = manifoldBoundary(s, problem);
+  // Orientation: wound outward, the boundary encloses the cells' total volume. Within 0.1 %:
+  // a cut face that is not flat is a fan from its apex here but a fan from its centroid in
+  // the cell volumes (measured differences up to 2.4e-5 on oblique cuts); inward winding
+  // gives the opposite sign.
+  const double enclosed = s.enclosedVolume();
+  v.outward = enclosed > 0 && std::abs(enclosed - cellsVolume) <= 1e-3 * cellsVolume;
+  if (!v.outward)
+    problem("the boundary encloses " + std::to_string(enclosed) + " mm^3 but the cells hold " +
+            std::to_string(cellsVolume) + " mm^3 (wound inward, or not closed around the cells)");
 
   std::vector<std::uint32_t> order(s.positions.size());
   for (std::uint32_t i = 0; i < order.size(); ++i)

@@ -30,6 +30,7 @@ struct TissueMap::Impl {
   BodyDef body;
   std::vector<Material>& materials = body.materials;
   double cellSize = 1.0; ///< mean lattice edge length, mm
+  bool mirrored = false;  ///< the lattice's index-to-world matrix mirrors (det < 0)
 
   // Particles (vertex orbits).
   std::vector<Eigen::Vector3d>& rest = body.restPositions;

@@ -1,6 +1,8 @@
 // The incise command line end to end: bad input is refused with exit code 2, a message that
 // names the file or field, and nothing left behind; output directories are never half
 // written; the built-in default scenario validates and runs.
+#include <algorithm>
+#include <cmath>
 #include <signal.h>
 #include <unistd.h>
 
@@ -87,6 +89,37 @@ TEST(MeshCommand, IsoOutsideTheDataRangeGivesTheRange) {
   EXPECT_CONTAINS(r.err, "iso value 5000");
   EXPECT_CONTAINS(r.err, "0 to 1000");
   expectOnly(dir, {});
+}
+
+TEST(MeshCommand, AMirroredVolumeMeshesOutward) {
+  // The same ball written twice as NRRD, once with a mirroring x direction (det < 0): both
+  // must enclose the same positive volume and pass the orientation check.
+  const fs::path dir = testDir();
+  const int n = 16;
+  std::string voxels;
+  for (int z = 0; z < n; ++z)
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x) {
+        const double r = std::sqrt((x - 7.5) * (x - 7.5) + (y - 7.5) * (y - 7.5) + (z - 7.5) * (z - 7.5));
+        const float v = float(std::clamp((5.0 - r) * 500.0 + 500.0, 0.0, 1000.0));
+        voxels.append(reinterpret_cast<const char*>(&v), sizeof v);
+      }
+  std::vector<double> volumes;
+  for (const std::string dirs : {"(1,0,0) (0,1,0) (0,0,1)", "(-1,0,0) (0,1,0) (0,0,1)"}) {
+    const fs::path nrrd = dir / (dirs[1] == '-' ? "mirrored.nrrd" : "plain.nrrd");
+    writeText(nrrd, "NRRD0004\ntype: float\ndimension: 3\nspace: left-posterior-superior\nsizes: 16 16 16\n"
+                    "space directions: " + dirs + "\nendian: little\nencoding: raw\nspace origin: (0,0,0)\n\n" + voxels);
+    const fs::path stats = dir / (nrrd.stem().string() + ".json");
+    const auto r = runIncise("mesh " + shellQuote(nrrd.string()) + " --iso 500 --out " +
+                                 shellQuote((dir / (nrrd.stem().string() + ".vtp")).string()) + " --stats " + shellQuote(stats.string()),
+                             dir);
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const nlohmann::json j = readJson(stats);
+    EXPECT_TRUE(j["valid"].get<bool>()) << nrrd;
+    volumes.push_back(j["volume_mm3"].get<double>());
+  }
+  EXPECT_GT(volumes[0], 400.0);
+  EXPECT_NEAR(volumes[1], volumes[0], 1e-6 * volumes[0]);
 }
 
 TEST(MeshCommand, MalformedRoiIsRefused) {

@@ -53,6 +53,7 @@ void expectHealthy(const TissueMap& map, double mass0) {
   EXPECT_TRUE(v.closed) << all;
   EXPECT_TRUE(v.orbitCountsMatch) << all;
   EXPECT_TRUE(v.positiveVolumes) << all;
+  EXPECT_TRUE(v.outward) << all;
   EXPECT_LT(v.massRelativeError, 1e-9) << all;
   EXPECT_NEAR(map.totalMass(), mass0, 1e-9 * mass0);
 }

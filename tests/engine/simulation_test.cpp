@@ -69,7 +69,7 @@ std::uint64_t cutThrough(Simulation& sim, int steps) {
 /// The checks that hold after a cut (the two sides of a cut wall share positions in rest
 /// space, so duplicate boundary vertices are expected there).
 bool healthyAfterCut(const MapValidation& v) {
-  return v.cgalValid && v.closed && v.orbitCountsMatch && v.positiveVolumes && v.bodyMatches &&
+  return v.cgalValid && v.closed && v.orbitCountsMatch && v.positiveVolumes && v.bodyMatches && v.outward &&
          v.massRelativeError < 1e-9;
 }
 

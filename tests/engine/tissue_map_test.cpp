@@ -38,6 +38,7 @@ void expectValid(const TissueMap& map) {
   EXPECT_TRUE(v.noDuplicateVertices) << all;
   EXPECT_TRUE(v.orbitCountsMatch) << all;
   EXPECT_TRUE(v.positiveVolumes) << all;
+  EXPECT_TRUE(v.outward) << all;
   EXPECT_LT(v.massRelativeError, 1e-9);
 }
 
@@ -144,7 +145,15 @@ TEST(TissueMap, ObliqueShearedLatticeKeepsPositiveVolumes) {
   f.m = {-c, -s, 0.2, 1, s, c, 0, 2, 0, 0, 1.5, 3};
   const TissueMap map = TissueMap::fromLattice(f.view(), MeshOptions{});
   expectValid(map);
-  EXPECT_GT(map.boundary().enclosedVolume() * 0 + map.totalCellVolume(), 0);
+  // Wound outward in world space although the matrix mirrors: the enclosed volume is the
+  // cells' volume, positive, and the same as the unmirrored ball's.
+  const double enclosed = map.boundary().enclosedVolume();
+  EXPECT_GT(enclosed, 0);
+  EXPECT_NEAR(enclosed, map.totalCellVolume(), 1e-9 * map.totalCellVolume());
+  const Field plain = sphereField(6.0, 1.0);
+  const double det = -c * c * 1.5 - (-s) * (s * 1.5) + 0.2 * 0; // det of the linear part above
+  EXPECT_NEAR(enclosed, TissueMap::fromLattice(plain.view(), MeshOptions{}).totalCellVolume() * std::abs(det),
+              1e-6 * enclosed);
 }
 
 TEST(TissueMap, TissueLabelsGiveCellMaterials) {

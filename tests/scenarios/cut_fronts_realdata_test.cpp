@@ -132,7 +132,7 @@ TEST(CutFrontsRealData, TiltedBladeOnACurvedPathOverAHeadCtCutsTheSweptArea) {
   for (const auto& s : steps) {
     fronts += cutter.cut(s).frontCells;
     const engine::MapValidation v = map.validate();
-    ASSERT_TRUE(v.cgalValid && v.closed && v.orbitCountsMatch && v.positiveVolumes && v.bodyMatches)
+    ASSERT_TRUE(v.cgalValid && v.closed && v.orbitCountsMatch && v.positiveVolumes && v.bodyMatches && v.outward)
         << (v.problems.empty() ? "" : v.problems.front());
     ASSERT_LT(v.massRelativeError, 1e-9);
   }

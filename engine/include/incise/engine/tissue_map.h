@@ -67,12 +67,13 @@ struct MapValidation {
   bool orbitCountsMatch = false;   ///< vertex, edge and cell orbit counts equal the flat arrays
   bool positiveVolumes = false;    ///< every cell has a positive volume
   bool bodyMatches = false;        ///< body()'s cell lists and edge ends equal the darts'
+  bool outward = false;            ///< the boundary, wound outward, encloses the cells' total volume (within 0.1 %)
 
   double massRelativeError = 0;    ///< |sum of particle masses - sum of density*cell volume| / that sum
   std::vector<std::string> problems; ///< human-readable, empty when all is well
   bool ok() const {
     return cgalValid && closed && manifold && noDuplicateVertices && orbitCountsMatch &&
-           positiveVolumes && bodyMatches && massRelativeError < 1e-9;
+           positiveVolumes && bodyMatches && outward && massRelativeError < 1e-9;
   }
 };
 
