@@ -189,7 +189,9 @@ std::size_t referencePoint(const SweepSpec& spec, const std::vector<SweepPoint>&
       want[a] = *std::min_element(axis.values.begin(), axis.values.end(), finer);
     }
   }
-  for (const auto& [key, value] : spec.reference) {
+  for (const auto& ref : spec.reference) {
+    const std::string& key = ref.first;
+    const std::string& value = ref.second;
     auto it = std::find_if(spec.axes.begin(), spec.axes.end(), [&](const SweepAxis& a) { return a.key == key; });
     if (it == spec.axes.end())
       throw InputError("--reference " + key + "=" + value + ": " + key + " is not a varied key");
