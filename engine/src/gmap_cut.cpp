@@ -1212,6 +1212,11 @@ struct Cutter::Impl {
       else
         addCellToGrid(c);
     }
+    // Subtracting and re-adding shares can leave a particle whose only cell is a sliver a
+    // round-off below zero: it weighs nothing.
+    for (std::uint32_t c : touched)
+      for (std::uint32_t p : cellVertices(c))
+        if (m.mass[p] < 0 && m.mass[p] > -1e-12 * m.materials[m.cellTissue[c]].density * h * h * h) m.mass[p] = 0;
     subtracted.clear();
   }
 

@@ -83,9 +83,9 @@ void Solver::checkChange(const TopologyChange& change, ChangeIndex& out) {
   for (std::uint32_t s : change.newParticleSources)
     if (s >= oldNp) throw InputError("topology change: a new particle's source is out of range");
   for (std::size_t p = oldNp; p < np; ++p)
-    if (!body.restPositions[p].allFinite() || !(body.masses[p] > 0.0) || !std::isfinite(body.masses[p]))
+    if (!body.restPositions[p].allFinite() || !(body.masses[p] >= 0.0) || !std::isfinite(body.masses[p]))
       throw InputError("topology change: new particle " + std::to_string(p) +
-                       " needs a finite rest position and a mass > 0 g");
+                       " needs a finite rest position and a mass >= 0 g");
   // Whole-body flags live in buffers kept between changes (no fresh pages on a cut step).
   scratch_.removed.assign(oldNc, 0);
   for (std::uint32_t c : change.removedCells) {

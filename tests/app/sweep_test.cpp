@@ -121,3 +121,21 @@ TEST(SweepCommand, BadInputExitsTwoAndWritesNothing) {
   EXPECT_NE(dry.out.find("run-0001 (reference)"), std::string::npos) << dry.out;
   EXPECT_FALSE(fs::exists(dir / "sw"));
 }
+
+TEST(SweepCommand, ScalpMriAtTwoCellSizesAndBothModesRunsEveryPoint) {
+  // Real anatomy (the MRI head of mricron-data): once, a sliver cell left a split particle a
+  // round-off below zero mass at 1.5 mm and the run stopped with exit 2.
+  const fs::path dir = testDir();
+  const auto r = runIncise("sweep " + shellQuote(std::string(INCISE_ASSETS) + "/scenarios/scalp-mri.yaml") +
+                               " --vary simulation.spacing_mm=1.5,1 --vary cut.mode=split,snap --set render=null --jobs 2 --out " +
+                               shellQuote((dir / "sw").string()),
+                           dir);
+  ASSERT_EQ(r.exitCode, 0) << r.err;
+  const nlohmann::json sweep = readJson(dir / "sw" / "sweep.json");
+  for (const auto& row : sweep["rows"]) {
+    EXPECT_EQ(row["status"], "ok") << row["id"] << ": " << row["reason"];
+    if (row["values"]["cut.mode"] == "split") {
+      EXPECT_GE(row["own"]["score"].get<double>(), 97.0) << row["id"];
+    }
+  }
+}
