@@ -159,10 +159,7 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   detail::prewarm(scratch_.removed, nc + nc / 4);
   detail::prewarm(scratch_.changed, nc + nc / 4);
   detail::prewarm(scratch_.massChanged, room);
-  for (auto* v : {&memCluster_, &memLocal_})
-    detail::reserveRoom(*v);
-  detail::reserveRoom(memQ_);
-  detail::reserveRoom(memWeight_);
+  reserveMembershipRoom();
   memRows_.reserve(room);
   detail::reserveRoom(graph_.neighbours);
   detail::reserveRoom(particleCells_.cells);
@@ -435,6 +432,10 @@ void Solver::compactMembershipsIfWasteful() {
   std::vector<double> spareW;
   detail::compactArray(memRows_, memWeight_, spareW);
   memRows_.assignCompact(detail::compactOffsets(memRows_));
+  reserveMembershipRoom();
+}
+
+void Solver::reserveMembershipRoom() {
   for (auto* v : {&memCluster_, &memLocal_}) detail::reserveRoom(*v);
   detail::reserveRoom(memQ_);
   detail::reserveRoom(memWeight_);

@@ -575,9 +575,7 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
   memQ_.swap(q);
   memWeight_.swap(w);
   memRows_.assignCompact(offsets);
-  for (auto* v : {&memCluster_, &memLocal_}) detail::reserveRoom(*v);
-  detail::reserveRoom(memQ_);
-  detail::reserveRoom(memWeight_);
+  reserveMembershipRoom();
   renormaliseWeights(renormalise);
 }
 

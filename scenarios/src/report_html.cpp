@@ -8,27 +8,11 @@
 #include <sstream>
 
 #include "incise/base/base64.h"
+#include "incise/base/format.h"
 #include "incise/scenarios/report.h"
 
 namespace incise::scenarios {
 namespace {
-
-std::string esc(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '<')
-      o += "&lt;";
-    else if (c == '>')
-      o += "&gt;";
-    else if (c == '&')
-      o += "&amp;";
-    else if (c == '"')
-      o += "&quot;";
-    else
-      o += c;
-  }
-  return o;
-}
 
 /// A number with @p digits significant digits and a unit; a dash when not finite.
 std::string fmt(double v, int digits = 3, const std::string& unit = "") {
@@ -40,7 +24,7 @@ std::string fmt(double v, int digits = 3, const std::string& unit = "") {
 }
 std::string fmt(std::size_t v) { return std::to_string(v); }
 std::string fmt(bool v) { return v ? "yes" : "no"; }
-std::string fmt(const std::string& v) { return esc(v); }
+std::string fmt(const std::string& v) { return htmlEscape(v); }
 template <class T>
 std::string fmt(const std::optional<T>& v, int digits = 3, const std::string& unit = "") {
   return v ? fmt(double(*v), digits, unit) : "&ndash;";
@@ -83,8 +67,8 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
         y1 = std::max(y1, s.y[i]);
       }
   std::ostringstream o;
-  o << "<svg viewBox='0 0 " << W << ' ' << H << "' class='plot' role='img' aria-label='" << esc(title) << "'>";
-  o << "<text x='" << L << "' y='18' class='pt'>" << esc(title) << "</text>";
+  o << "<svg viewBox='0 0 " << W << ' ' << H << "' class='plot' role='img' aria-label='" << htmlEscape(title) << "'>";
+  o << "<text x='" << L << "' y='18' class='pt'>" << htmlEscape(title) << "</text>";
   if (!std::isfinite(x0)) {
     o << "<text x='" << W / 2 << "' y='" << H / 2 << "' text-anchor='middle' class='muted'>no data</text></svg>";
     return o.str();
@@ -117,9 +101,9 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
     std::snprintf(b, sizeof b, "%g", xv);
     o << "<text x='" << X(xv) << "' y='" << H - B + 14 << "' text-anchor='middle' class='tick'>" << b << "</text>";
   }
-  o << "<text x='" << (L + W - R) / 2 << "' y='" << H - 6 << "' text-anchor='middle' class='axis'>" << esc(xLabel) << "</text>";
+  o << "<text x='" << (L + W - R) / 2 << "' y='" << H - 6 << "' text-anchor='middle' class='axis'>" << htmlEscape(xLabel) << "</text>";
   o << "<text x='12' y='" << (T + H - B) / 2 << "' text-anchor='middle' class='axis' transform='rotate(-90 12 "
-    << (T + H - B) / 2 << ")'>" << esc(yLabel) << "</text>";
+    << (T + H - B) / 2 << ")'>" << htmlEscape(yLabel) << "</text>";
   double legendX = W - R - 8;
   for (auto it = series.rbegin(); it != series.rend(); ++it) {
     const auto& s = *it;
@@ -137,7 +121,7 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
     const double w = 7.0 * double(s.name.size()) + 18;
     legendX -= w;
     o << "<line x1='" << legendX << "' x2='" << legendX + 12 << "' y1='16' y2='16' stroke='" << s.colour
-      << "' stroke-width='3'/><text x='" << legendX + 15 << "' y='20' class='tick'>" << esc(s.name) << "</text>";
+      << "' stroke-width='3'/><text x='" << legendX + 15 << "' y='20' class='tick'>" << htmlEscape(s.name) << "</text>";
   }
   o << "</svg>";
   return o.str();
@@ -157,7 +141,7 @@ std::string flag(std::size_t v) {
 }
 
 std::string row(const std::string& k, const std::string& v) {
-  return "<tr><th>" + esc(k) + "</th><td>" + v + "</td></tr>";
+  return "<tr><th>" + htmlEscape(k) + "</th><td>" + v + "</td></tr>";
 }
 
 
@@ -172,7 +156,7 @@ std::string headlineCards(const RunReport& r) {
   o << "<div class='card score'><div class='k'>score (0&ndash;100)</div><div class='v " << cls << "'>"
     << fmt(r.score) << "</div></div>";
   auto card = [&](const std::string& k, std::optional<double> v, const std::string& unit) {
-    o << "<div class='card'><div class='k'>" << esc(k) << "</div><div class='v'>" << fmt(v, 3, unit) << "</div></div>";
+    o << "<div class='card'><div class='k'>" << htmlEscape(k) << "</div><div class='v'>" << fmt(v, 3, unit) << "</div></div>";
   };
   card("completeness", acc ? std::optional<double>(acc->distance.completeness) : std::nullopt, "");
   card("precision", acc ? std::optional<double>(acc->distance.precision) : std::nullopt, "");
@@ -186,7 +170,7 @@ std::string headlineCards(const RunReport& r) {
   if (!r.completeness.stable) {
     const auto& stop = r.stability ? r.stability->stopped : std::nullopt;
     o << "<p class='bad'><b>Unstable run</b>: the physics stopped after step " << r.completeness.stepsDone
-      << " of " << r.completeness.stepsPlanned << (stop ? ": " + esc(stop->reason) : std::string())
+      << " of " << r.completeness.stepsPlanned << (stop ? ": " + htmlEscape(stop->reason) : std::string())
       << ". The figures cover the steps done and are not to be trusted.</p>";
   } else if (!r.completeness.complete) {
     o << "<p class='bad'><b>Incomplete run</b>: stopped by a signal after step " << r.completeness.stepsDone
@@ -209,7 +193,7 @@ std::string keyFrameSection(const RunReport& r, const std::string& outDir) {
     const std::string uri = dataUri((std::filesystem::path(outDir) / "frames" / name).string());
     if (uri.empty())
       continue;
-    o << "<figure><img alt='" << esc(k.label) << "' src='" << uri << "'><figcaption>" << esc(k.label)
+    o << "<figure><img alt='" << htmlEscape(k.label) << "' src='" << uri << "'><figcaption>" << htmlEscape(k.label)
       << " (frame " << k.frame << ")</figcaption></figure>";
   }
   o << "</div></section>";
@@ -265,7 +249,7 @@ std::string metricTables(const RunReport& r) {
   } else {
     o << row("accuracy", "no target in the scenario");
   }
-  o << "</table><p class='muted'>Score formula: " << (r.score ? esc(kScoreFormula) : "&ndash;") << "</p></div>";
+  o << "</table><p class='muted'>Score formula: " << (r.score ? htmlEscape(kScoreFormula) : "&ndash;") << "</p></div>";
   o << "<div><h2>Fidelity (simulated cut against the blade's sweep)</h2><table>";
   if (const auto& fid = r.cut.fidelity)
     o << row("Hausdorff", fmt(fid->hausdorffMm, 3, "mm")) << row("HD95", fmt(fid->hd95Mm, 3, "mm"))
@@ -300,7 +284,7 @@ std::string stateTables(const RunReport& r) {
     for (const StabilitySection::Check& k : st->plausibility)
       o << row("peak " + k.name, fmt(k.value, 3, "") + " (limit " + fmt(k.limit, 3, "") + ", step " + fmt(k.step) + ")");
     if (st->stopped)
-      o << row("stopped at step", fmt(st->stopped->step) + ": " + esc(st->stopped->reason));
+      o << row("stopped at step", fmt(st->stopped->step) + ": " + htmlEscape(st->stopped->reason));
   } else {
     o << row("physics", "did not run");
   }
@@ -323,14 +307,14 @@ std::string stageTable(const RunReport& r) {
   o << "<section><h2>Stages</h2><table><tr><th>stage</th><th>ran</th><th>ms</th><th>note</th></tr>";
   for (const StageRecord& s : r.stages) {
     const auto ms = r.timing.stageMs.find(s.name);
-    o << "<tr><td>" << esc(s.name) << "</td><td class='" << (s.ran ? "ran'>ran" : "skip'>skipped") << "</td><td>"
-      << (ms != r.timing.stageMs.end() ? fmt(ms->second, 4) : "&ndash;") << "</td><td>" << esc(s.reason) << "</td></tr>";
+    o << "<tr><td>" << htmlEscape(s.name) << "</td><td class='" << (s.ran ? "ran'>ran" : "skip'>skipped") << "</td><td>"
+      << (ms != r.timing.stageMs.end() ? fmt(ms->second, 4) : "&ndash;") << "</td><td>" << htmlEscape(s.reason) << "</td></tr>";
   }
   o << "</table></section>";
   if (!r.warnings.empty()) {
     o << "<section><h2>Warnings</h2><ul class='warn'>";
     for (const std::string& w : r.warnings)
-      o << "<li>" << esc(w) << "</li>";
+      o << "<li>" << htmlEscape(w) << "</li>";
     o << "</ul></section>";
   }
   return o.str();
@@ -342,7 +326,7 @@ std::string reportHtml(const RunReport& r, const std::string& outDir) {
   std::ostringstream o;
   const std::string title = r.scenario.name.empty() ? "run" : r.scenario.name;
   o << "<!doctype html><html lang='en'><head><meta charset='utf-8'><title>incise report: "
-    << esc(title) << "</title><style>"
+    << htmlEscape(title) << "</title><style>"
        "body{font:15px/1.45 system-ui,sans-serif;margin:0;background:#f5f6f8;color:#1d2330}"
        "header{background:#1d2330;color:#fff;padding:18px 32px}header h1{margin:0;font-size:22px}"
        "header p{margin:4px 0 0;color:#b8c0d0}main{padding:20px 32px;max-width:1240px}"
@@ -361,7 +345,7 @@ std::string reportHtml(const RunReport& r, const std::string& outDir) {
        "figure img{display:block;max-width:380px;border-radius:4px}figcaption{font-size:13px;color:#5b6475;padding-top:4px}"
        ".ran{color:#1b7f3b}.skip{color:#8a909c}ul.warn li{color:#8a4b00}"
        "</style></head><body>";
-  o << "<header><h1>" << esc(r.scenario.name) << "</h1><p>" << esc(r.scenario.description) << "</p></header><main>";
+  o << "<header><h1>" << htmlEscape(r.scenario.name) << "</h1><p>" << htmlEscape(r.scenario.description) << "</p></header><main>";
   o << headlineCards(r) << keyFrameSection(r, outDir) << plotSection(r) << metricTables(r) << stateTables(r)
     << stageTable(r);
   o << "<p class='muted'>report.json schema " << kReportSchemaVersion << "</p></main></body></html>\n";

@@ -615,9 +615,19 @@ engine::SurfaceMesh soupToMesh(const TriangleSoup& soup, std::uint8_t tag) {
   return m;
 }
 
-/// meshes/*.vtp: the achieved cut, the sweep, the plan and the final (deformed) surface.
+/// The boundary @p surface (rest coordinates) at the particles' current positions.
+engine::SurfaceMesh deformedSurface(const engine::Simulation& sim, const engine::SurfaceMesh& surface) {
+  engine::SurfaceMesh final = surface;
+  const std::vector<Eigen::Vector3d>& x = sim.positions();
+  for (std::size_t i = 0; i < final.positions.size(); ++i)
+    final.positions[i] = x[final.vertexParticle[i]];
+  return final;
+}
+
+/// meshes/*.vtp: the achieved cut, the sweep, the plan and the final (deformed) surface
+/// @p final.
 void writeMeshes(const Scenario& sc, const engine::Simulation& sim, const engine::SurfaceMesh& surface,
-                 const fs::path& dir) {
+                 const engine::SurfaceMesh& final, const fs::path& dir) {
   fs::create_directories(dir);
   engine::writeSurfaceMesh(soupToMesh(cutWalls(surface), std::uint8_t(engine::FaceTag::CutWall)),
                            (dir / "cut_walls.vtp").string());
@@ -626,10 +636,6 @@ void writeMeshes(const Scenario& sc, const engine::Simulation& sim, const engine
   if (sc.target)
     engine::writeSurfaceMesh(soupToMesh(buildPlannedSurface(plannedIncision(*sc.target)), 0),
                              (dir / "planned.vtp").string());
-  engine::SurfaceMesh final = surface;
-  const std::vector<Eigen::Vector3d>& x = sim.positions();
-  for (std::size_t i = 0; i < final.positions.size(); ++i)
-    final.positions[i] = x[final.vertexParticle[i]];
   std::vector<engine::PointScalars> scalars;
   if (const engine::Solver* solver = sim.solver()) {
     const std::vector<double> strain = solver->strain();
@@ -641,8 +647,8 @@ void writeMeshes(const Scenario& sc, const engine::Simulation& sim, const engine
   engine::writeSurfaceMesh(final, (dir / "surface_final.vtp").string(), scalars);
 }
 
-/// state/: the particles' rest and final positions and the final surface, for sweeps.
-void writeState(const engine::Simulation& sim, const engine::SurfaceMesh& surface, const fs::path& dir) {
+/// state/: the particles' rest and final positions and the final surface @p final, for sweeps.
+void writeState(const engine::Simulation& sim, const engine::SurfaceMesh& final, const fs::path& dir) {
   fs::create_directories(dir);
   const std::vector<Eigen::Vector3d>& rest = sim.map().body().restPositions;
   const std::vector<Eigen::Vector3d>& x = sim.positions();
@@ -655,8 +661,6 @@ void writeState(const engine::Simulation& sim, const engine::SurfaceMesh& surfac
       o.write(reinterpret_cast<const char*>(v), sizeof v);
     }
   }, true);
-  engine::SurfaceMesh final = surface;
-  for (std::size_t i = 0; i < final.positions.size(); ++i) final.positions[i] = x[final.vertexParticle[i]];
   engine::writeSurfaceMesh(final, (dir / "surface_final.ply").string());
 }
 
@@ -767,8 +771,9 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   scoreCut(sc, *sim, scene, surface, loop, report);
   done.mark(Stage::Score);
   const auto w0 = Clock::now();
-  writeMeshes(sc, *sim, surface, out.staging() / "meshes");
-  if (options.writeState) writeState(*sim, surface, out.staging() / "state");
+  const engine::SurfaceMesh final = deformedSurface(*sim, surface);
+  writeMeshes(sc, *sim, surface, final, out.staging() / "meshes");
+  if (options.writeState) writeState(*sim, final, out.staging() / "state");
   reportState(*sim, loop, report);
   report.timing.stageMs["report"] = msSince(w0);
   done.mark(Stage::Report);

@@ -23,18 +23,6 @@ std::string cell(const nlohmann::json& v) {
   return v.dump();
 }
 
-std::string escape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '<') o += "&lt;";
-    else if (c == '>') o += "&gt;";
-    else if (c == '&') o += "&amp;";
-    else if (c == '"') o += "&quot;";
-    else o += c;
-  }
-  return o;
-}
-
 const char* const kOwn[] = {"score", "fidelity_hd95_mm", "uncut_fraction", "depth_error_mean_abs_mm",
                             "depth_error_max_abs_mm", "cut_ms_per_step", "particles", "nan_count",
                             "inverted_clusters", "speed_limit_hits", "steps_rerun"};
@@ -107,13 +95,13 @@ std::string plot(const nlohmann::json& sweep) {
     }
     const char* c = colours[a % 6];
     s << "<polyline fill='none' stroke='" << c << "' stroke-width='1.5' points='" << points << "'/>"
-      << "<text x='80' y='" << 36 + 14 * a << "' fill='" << c << "'>" << escape(key) << "</text>";
+      << "<text x='80' y='" << 36 + 14 * a << "' fill='" << c << "'>" << htmlEscape(key) << "</text>";
   }
   for (std::size_t i : shown) {
     const bool pareto = rows[i].value("pareto", false);
     s << "<circle cx='" << X(rows[i]["cpu_s"].get<double>()) << "' cy='"
       << Y(rows[i]["vs_reference"]["surface_mean_mm"].get<double>()) << "' r='" << (pareto ? 5 : 3)
-      << "' fill='" << (pareto ? "#000" : "#999") << "'><title>" << escape(rows[i]["id"].get<std::string>() + " " + rows[i]["values"].dump())
+      << "' fill='" << (pareto ? "#000" : "#999") << "'><title>" << htmlEscape(rows[i]["id"].get<std::string>() + " " + rows[i]["values"].dump())
       << "</title></circle>";
   }
   s << "</svg>";
@@ -148,28 +136,28 @@ std::string sweepHtml(const nlohmann::json& sweep) {
     << "body{font-family:sans-serif;margin:24px}table{border-collapse:collapse;font-size:12px}"
     << "td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}th{background:#f3f3f3}"
     << ".bad{color:#b00}.ref{background:#eef6ff}</style></head><body>"
-    << "<h1>Sweep of " << escape(sweep["spec"]["scenario"].get<std::string>()) << "</h1>"
-    << "<p><b>" << escape(sweep["recommendation"]["text"].get<std::string>()) << "</b></p>"
-    << "<p>Reference: " << escape(sweep["reference"].get<std::string>())
-    << (sweep["reference_ok"].get<bool>() ? "" : " (failed: " + escape(sweep.value("reference_problem", "")) + ")")
+    << "<h1>Sweep of " << htmlEscape(sweep["spec"]["scenario"].get<std::string>()) << "</h1>"
+    << "<p><b>" << htmlEscape(sweep["recommendation"]["text"].get<std::string>()) << "</b></p>"
+    << "<p>Reference: " << htmlEscape(sweep["reference"].get<std::string>())
+    << (sweep["reference_ok"].get<bool>() ? "" : " (failed: " + htmlEscape(sweep.value("reference_problem", "")) + ")")
     << ". Errors are against the reference run; large dots are the Pareto front (no other run is both cheaper and "
        "closer).</p>"
     << plot(sweep) << "<table><tr><th>run</th><th>status</th>";
-  for (const auto& a : sweep["spec"]["axes"]) h << "<th>" << escape(a["key"].get<std::string>()) << "</th>";
+  for (const auto& a : sweep["spec"]["axes"]) h << "<th>" << htmlEscape(a["key"].get<std::string>()) << "</th>";
   h << "<th>CPU s</th><th>peak MB</th>";
   for (const char* k : kVs) h << "<th>" << k << "</th>";
   for (const char* k : kOwn) h << "<th>" << k << "</th>";
   h << "<th>reason</th></tr>";
   for (const auto& r : sweep["rows"]) {
-    h << "<tr" << (r["reference"].get<bool>() ? " class='ref'" : "") << "><td>" << escape(r["id"].get<std::string>())
-      << "</td><td" << (r["status"] == "ok" ? "" : " class='bad'") << ">" << escape(r["status"].get<std::string>()) << "</td>";
-    for (const auto& a : sweep["spec"]["axes"]) h << "<td>" << escape(cell(r["values"][a["key"].get<std::string>()])) << "</td>";
+    h << "<tr" << (r["reference"].get<bool>() ? " class='ref'" : "") << "><td>" << htmlEscape(r["id"].get<std::string>())
+      << "</td><td" << (r["status"] == "ok" ? "" : " class='bad'") << ">" << htmlEscape(r["status"].get<std::string>()) << "</td>";
+    for (const auto& a : sweep["spec"]["axes"]) h << "<td>" << htmlEscape(cell(r["values"][a["key"].get<std::string>()])) << "</td>";
     h << "<td>" << cell(r["cpu_s"]) << "</td><td>" << cell(r["peak_mb"]) << "</td>";
     for (const char* k : kVs)
-      h << "<td>" << (r["vs_reference"].is_null() ? "" : escape(cell(r["vs_reference"].value(k, nlohmann::json())))) << "</td>";
+      h << "<td>" << (r["vs_reference"].is_null() ? "" : htmlEscape(cell(r["vs_reference"].value(k, nlohmann::json())))) << "</td>";
     for (const char* k : kOwn)
-      h << "<td>" << (r["own"].is_null() ? "" : escape(cell(r["own"].value(k, nlohmann::json())))) << "</td>";
-    h << "<td>" << escape(r["reason"].get<std::string>()) << "</td></tr>";
+      h << "<td>" << (r["own"].is_null() ? "" : htmlEscape(cell(r["own"].value(k, nlohmann::json())))) << "</td>";
+    h << "<td>" << htmlEscape(r["reason"].get<std::string>()) << "</td></tr>";
   }
   h << "</table></body></html>\n";
   return h.str();

@@ -267,6 +267,8 @@ private:
   void resizeMemberships();
   /// Rewrites the memberships back to back when moved rows left too many gaps.
   void compactMembershipsIfWasteful();
+  /// Gives the membership arrays room to grow (a cut step then does not reallocate them).
+  void reserveMembershipRoom();
   void patchMemberships(std::int64_t removed, bool appended,
                         const std::vector<std::uint32_t>& renormalise);
   void normaliseParticle(std::size_t p);
