@@ -18,34 +18,26 @@ volume:
 tissues:
   - name: vessel
     range: [200, 3000]          # contrast, +300 HU
-    no_go: true
-    material: {density: 1.06e-3, stiffness: 0.6, damping: 0.1}
+    no_go: true                 # named like a preset: the vessel material (500 kPa)
   - name: fat
-    range: [-300, -30]          # subcutaneous fat, -100 HU
-    material: {density: 0.92e-3, stiffness: 0.2, damping: 0.2}
+    range: [-300, -30]          # subcutaneous fat, -100 HU; the fat preset (3 kPa)
   - name: skin                  # listed last: everything >= -500 HU not claimed above
     iso: -500                   # the outer surface, half way from air (-1000) to dermis (+40)
     material:
-      density: 1.1e-3
-      stiffness: 0.7
-      damping: 0.1
-      prestrain: 0.2            # skin under tension (in vivo 10-20 %), so the wound gapes visibly
+      preset: skin              # 100 kPa, Poisson ratio 0.45, 1100 kg/m^3, 10 Pa s
+      prestrain: [0.2, 0.2, 0]  # under tension along the skin (in vivo 10-20 %), not through it
 
 simulation:
   spacing_mm: 1
   dt: 0.016666666666666666      # 60 steps per second
   steps: 360                    # 6 s: plunge 1 s, cut 4 s, withdraw 1 s
-  # Shape matching passes move a particle only part of the way to goals that follow the pins,
-  # so a pinned body's sag under gravity shrinks with the number of passes, but with the
-  # square of the substep length (gravity's pull per substep is g h^2) and of the cluster
-  # size. 4 iterations of 1 substep with 4 mm clusters let the pad sink 15-20 mm and invert
-  # a sixth of the fits; 8 substeps of 1 iteration with 12 mm clusters cost no more per step
-  # (larger clusters overlap less) and hold the pad within about a millimetre.
-  substeps: 8
-  iterations: 1
+  # Implicit steps: one substep is stable at any stiffness; the iterations set how close each
+  # step comes to the converged answer (the report's stability.residual says how close).
+  substeps: 1
+  iterations: 3
   gravity: [0, 0, -9810]
   physics:
-    cluster_radius_mm: 12        # see substeps above: the cluster size sets how stiff the pad is at its own scale
+    cluster_radius_mm: 12        # the discretisation of the energy: smaller clusters bend more truly and cost more iterations
     pins:                       # the pad's sides and bottom are held, as on a training board
       - {plane: {point: [-38, 0, 0], normal: [1, 0, 0]}, side: negative}
       - {plane: {point: [38, 0, 0], normal: [1, 0, 0]}, side: positive}

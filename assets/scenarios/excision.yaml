@@ -14,18 +14,15 @@ volume:
   crop: none
 
 tissues:
-  - {name: vessel, range: [200, 3000], no_go: true, material: {density: 1.06e-3, stiffness: 0.6}}
-  - {name: fat, range: [-300, -30], material: {density: 0.92e-3, stiffness: 0.2, damping: 0.2}}
-  - {name: skin, iso: -500, material: {density: 1.1e-3, stiffness: 0.7, prestrain: 0.05}}
+  - {name: vessel, range: [200, 3000], no_go: true, material: vessel}
+  - {name: fat, range: [-300, -30], material: fat}
+  - {name: skin, iso: -500, material: {preset: skin, prestrain: [0.05, 0.05, 0]}}
 
 simulation:
   spacing_mm: 1
   duration: 25
-  # As in default.yaml: 8 substeps of 1 iteration with 12 mm clusters hold the pad within
-  # about a millimetre; 4 iterations of 1 substep with 4 mm clusters let it sink 15-20 mm and
-  # turn a tenth of the fits inside out, which the run reports as implausible (exit 3).
-  substeps: 8
-  iterations: 1
+  substeps: 1
+  iterations: 3
   physics:
     cluster_radius_mm: 12
     pins:

@@ -13,16 +13,16 @@ volume:
   crop: none
 
 tissues:
-  - {name: vessel, range: [200, 3000], no_go: true, material: {density: 1.06e-3, stiffness: 0.6, damping: 0.1}}
-  - {name: fat, range: [-300, -30], material: {density: 0.92e-3, stiffness: 0.2, damping: 0.2}}
-  - {name: skin, iso: -500, material: {density: 1.1e-3, stiffness: 0.7, damping: 0.1, prestrain: 0.2}}
+  - {name: vessel, range: [200, 3000], no_go: true, material: vessel}
+  - {name: fat, range: [-300, -30], material: fat}
+  - {name: skin, iso: -500, material: {preset: skin, prestrain: [0.2, 0.2, 0]}}
 
 simulation:
   spacing_mm: 1
   dt: 0.016666666666666666      # 60 steps per second
   steps: 360                    # 6 s: plunge 1 s, cut 4 s, withdraw 1 s
-  substeps: 8
-  iterations: 1
+  substeps: 1
+  iterations: 3
   gravity: [0, 0, -9810]
   physics:
     cluster_radius_mm: 12

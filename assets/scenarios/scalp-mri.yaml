@@ -18,7 +18,7 @@ volume:
 tissues:
   - name: scalp
     iso: 20
-    material: {density: 1.05e-3, stiffness: 0.6, damping: 0.1, prestrain: 0.03}
+    material: {preset: skin, prestrain: 0.03}
 
 simulation:
   spacing_mm: 1

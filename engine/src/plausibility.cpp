@@ -71,12 +71,13 @@ const char* plausibilityCheckName(PlausibilityCheck check) {
 const char* plausibilityCheckFix(PlausibilityCheck check) {
   switch (check) {
   case PlausibilityCheck::Displacement:
-    return "the tissue sagged or flew far beyond its pins: lower simulation.dt or raise "
-           "simulation.substeps (or raise material.stiffness or the cluster radius, or lower "
-           "gravity or material.plasticity.max)";
+    return "the tissue sagged or flew far beyond its pins: check material.youngs_modulus_kpa "
+           "(soft tissue is 1..1000 kPa) and the pins, raise simulation.iterations or "
+           "simulation.cg_iterations (the report's stability.residual says how far each step "
+           "is from converged), or lower gravity or material.plasticity.max";
   case PlausibilityCheck::InvertedShare:
-    return "too many cluster fits turned inside out: raise simulation.substeps or lower "
-           "simulation.dt, or raise simulation.physics.cluster_radius_mm";
+    return "too many cluster fits turned inside out: raise simulation.iterations or "
+           "simulation.cg_iterations, or hold the tissue (pins) where it is crushed";
   case PlausibilityCheck::SpeedLimitShare:
     return "particles hit the solver's speed limit: lower simulation.dt or raise "
            "simulation.substeps";

@@ -13,6 +13,8 @@
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <Eigen/SVD>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -36,6 +38,18 @@ T blockReduce(std::size_t n, std::size_t blockSize, Block block, Combine combine
   return out;
 }
 
+// Above this the global step's condition number makes the iterations meaningless; bone is
+// held by pins (rigid), not by a modulus.
+constexpr double kMaxYoungsModulus = 1e8; // Pa
+// The non-affine stiffness k_non = f mu V / a. f = 2 charges the members' motion that no
+// affine map explains as shape matching does (for a cluster with isotropic A_qq the whole
+// energy is then (k / 2) sum W |d - R q|^2). A strain varying across a cluster is partly
+// averaged away by the fit (f = 10 would charge that back: a column's sag within 5 %), but
+// the same term also charges a bending cluster's curvature, which f = 10 makes five times
+// too stiff; f = 2 keeps bending within 1.4 times Euler-Bernoulli at three clusters per
+// thickness and leaves a compressed block 14 % soft.
+constexpr double kNonAffineFactor = 2.0;
+
 std::string materialLabel(const Material& m, std::size_t t) {
   std::ostringstream s;
   s << "material '" << m.name << "' (tissue " << t << ")";
@@ -51,12 +65,16 @@ void validateMaterial(const Material& m, std::size_t t) {
   };
   if (!(m.density > 0.0) || !std::isfinite(m.density))
     bad("density", m.density, "(0, inf) g/mm^3", "soft tissue is about 1.05e-3 g/mm^3");
-  if (!(m.stiffness > 0.0 && m.stiffness <= 1.0))
-    bad("stiffness", m.stiffness, "(0, 1]", "use 1 for rigid, 1e-3..0.5 for soft tissue");
-  if (!(m.damping >= 0.0 && m.damping <= 1.0))
-    bad("damping", m.damping, "[0, 1]", "use 0 for none, 0.1 typical");
-  if (!(m.prestrain >= 0.0 && m.prestrain < 0.5))
-    bad("prestrain", m.prestrain, "[0, 0.5)", "skin uses about 0.05..0.2");
+  if (!(m.youngsModulus > 0.0 && m.youngsModulus <= kMaxYoungsModulus))
+    bad("youngsModulus", m.youngsModulus, "(0, 1e8] Pa",
+        "soft tissue is 1e3..1e6 Pa; hold bone with pins instead of a stiffer modulus");
+  if (!(m.poissonRatio >= 0.0 && m.poissonRatio <= 0.49))
+    bad("poissonRatio", m.poissonRatio, "[0, 0.49]", "soft tissue is about 0.3..0.49");
+  if (!(m.viscosity >= 0.0 && m.viscosity <= 1e5))
+    bad("viscosity", m.viscosity, "[0, 1e5] Pa s", "soft tissue is about 1..20 Pa s");
+  for (int a = 0; a < 3; ++a)
+    if (!(m.prestrain[a] >= 0.0 && m.prestrain[a] < 0.5))
+      bad("prestrain", m.prestrain[a], "[0, 0.5) on each axis", "skin uses about 0.05..0.2");
   if (!(m.yield >= 0.0) || !std::isfinite(m.yield))
     bad("yield", m.yield, "[0, inf)", "use 0..0.15");
   if (!(m.creep >= 0.0) || !std::isfinite(m.creep))
@@ -115,10 +133,9 @@ void validateOptions(const SolverOptions& o) {
   if (!(o.nanRerunFraction >= 0.0 && o.nanRerunFraction <= 1.0))
     fail("nanRerunFraction must be in [0, 1]");
   if (o.reclusterFadeSteps < 1) fail("reclusterFadeSteps must be >= 1");
-  if (!(o.dampingReferenceDt > 0.0)) fail("dampingReferenceDt must be > 0 s");
+  if (o.cgIterations < 1) fail("cgIterations must be >= 1");
+  if (!(o.tolerance >= 0.0 && o.tolerance < 1.0)) fail("tolerance must be in [0, 1)");
   if (!(o.aqqClampRatio >= 0.0 && o.aqqClampRatio < 1.0)) fail("aqqClampRatio must be in [0, 1)");
-  if (!(o.pinnedMassScale >= 1.0) || !std::isfinite(o.pinnedMassScale))
-    fail("pinnedMassScale must be >= 1 (1e3 is typical)");
 }
 
 } // namespace
@@ -129,7 +146,11 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   validateBody(*body_);
   graph_ = buildCellGraph(*body_);
   particleCells_ = particleCellIncidence(*body_);
-  fitMass_ = body_->masses;
+  double total = 0.0;
+  for (double m : body_->masses) total += m;
+  massFloor_ = 1e-9 * total / static_cast<double>(body_->particleCount());
+  fitMass_.resize(body_->particleCount());
+  for (std::size_t p = 0; p < fitMass_.size(); ++p) fitMass_[p] = fitMassOf(body_->masses[p]);
   const ClusterLayout layout = seedClusters(*body_, graph_, options_.clusters);
   radius_ = layout.radius;
   buildClustersFromLayout(layout);
@@ -149,6 +170,7 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   lastGood_ = x_;
   pinnedFlag_.assign(np, 0);
   computeDerived();
+  refreshWeightsIfStale();
   fitClusters(); // goals of the rest state: a prestrained body starts with elastic energy
   counters_.elasticEnergy = elasticEnergy();
   energy0_ = kineticEnergy() + potentialEnergy() + counters_.elasticEnergy;
@@ -231,21 +253,68 @@ void Solver::refreshClusterMasses(Cluster& c, std::size_t* outClamps) {
   }
   if (c.mass > 0.0) centre /= c.mass;
   c.restCentre = centre;
-  const double shrink = 1.0 - materials_[c.tissue].prestrain;
-  Eigen::Matrix3d aqq = Eigen::Matrix3d::Zero();
-  c.sumMq.setZero();
-  for (std::size_t k = 0; k < n; ++k) {
-    const double m = fitMass_[c.particles[k]];
-    c.q[k] = shrink * (c.restPos[k] - centre);
-    c.sumMq += m * c.q[k];
-    aqq += m * c.q[k] * c.q[k].transpose();
-  }
-  int clamped = 0;
-  c.aqqInv = pseudoInverseSymmetric(aqq, options_.aqqClampRatio, &clamped);
+  const Eigen::Vector3d shrink = Eigen::Vector3d::Ones() - materials_[c.tissue].prestrain;
+  for (std::size_t k = 0; k < n; ++k) c.q[k] = shrink.cwiseProduct(c.restPos[k] - centre);
+  // Until the memberships give the partition weights, every member counts whole.
+  c.wm.resize(n);
+  for (std::size_t k = 0; k < n; ++k) c.wm[k] = fitMass_[c.particles[k]];
+  const int clamped = refreshClusterWeights(c);
   if (outClamps)
     *outClamps += static_cast<std::size_t>(clamped);
   else
     counters_.pseudoInverseClamps += static_cast<std::size_t>(clamped);
+}
+
+int Solver::refreshClusterWeights(Cluster& c) const {
+  // The cluster's energy is (k / 2) sum_i W_i |x_i - x_c - T (q_i - q_c)|^2 with W_i = w_i m_i
+  // (w the partition weight): its mass, centre and A_qq use the same W, so the centre's and
+  // the projection's derivatives vanish and the goal pull is the energy's gradient.
+  const std::size_t n = c.particles.size();
+  c.massW = 0.0;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (std::size_t k = 0; k < n; ++k) {
+    c.massW += c.wm[k];
+    sum += c.wm[k] * c.q[k];
+  }
+  c.qBar = c.massW > 0.0 ? Eigen::Vector3d(sum / c.massW) : Eigen::Vector3d::Zero();
+  Eigen::Matrix3d aqq = Eigen::Matrix3d::Zero();
+  for (std::size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3d d = c.q[k] - c.qBar;
+    aqq.noalias() += c.wm[k] * d * d.transpose();
+  }
+  int clamped = 0;
+  c.aqqInv = pseudoInverseSymmetric(aqq, options_.aqqClampRatio, &clamped);
+  // The affine part V (mu |F - R|^2 + 1.5 lambda |F - P|^2) is linear elasticity at small
+  // strain whatever the cluster's shape (|F - P|^2 is (tr E)^2 / 3 there); the rest of the
+  // members' motion, the part no affine map explains, costs (k_non / 2) sum W |d - F q|^2 with
+  // k_non = 2 mu V / a (a = tr(A_qq) / 3): what shape matching would charge for it.
+  const Material& mat = materials_[c.tissue];
+  const double volume = c.massW / mat.density;
+  const double a = aqq.trace() / 3.0;
+  c.kNon = a > 0.0 ? kNonAffineFactor * mat.shearModulus() * volume / a : 0.0;
+  c.kAff = 2.0 * volume * (mat.shearModulus() + 1.5 * mat.lameLambda());
+  c.volShare = mat.shearModulus() + 1.5 * mat.lameLambda() > 0.0
+                   ? 1.5 * mat.lameLambda() / (mat.shearModulus() + 1.5 * mat.lameLambda())
+                   : 0.0;
+  c.volume = volume;
+  return clamped;
+}
+
+void Solver::refreshWeightsIfStale() {
+  if (!weightsStale_) return;
+  weightsStale_ = false;
+  coarseStale_ = true;
+  // Scatter the particle-major partition weights into each cluster's member order.
+  for (auto& c : clusters_) c.wm.assign(c.particles.size(), 0.0);
+  const std::size_t np = x_.size();
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p)
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
+        clusters_[memCluster_[m]].wm[memLocal_[m]] = memWeight_[m] * fitMass_[p];
+  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 8), [&](const auto& r) {
+    for (std::size_t ci = r.begin(); ci != r.end(); ++ci) refreshClusterWeights(clusters_[ci]);
+  });
 }
 
 std::size_t Solver::mergeOrDropDegenerate(const std::vector<std::uint8_t>& candidate,
@@ -353,6 +422,7 @@ std::vector<std::uint32_t> Solver::compactClusters(const std::vector<std::uint8_
 }
 
 void Solver::rebuildMemberships() {
+  weightsStale_ = true; // the clusters read them at the next step
   const std::size_t np = body_->particleCount(), nc = clusters_.size();
   // Blocks of particle ids are filled in parallel; inside a block, clusters are visited in
   // index order, so every particle's list comes out sorted by cluster id whatever the thread
@@ -407,6 +477,7 @@ void Solver::normaliseParticle(std::size_t p) {
 }
 
 void Solver::renormaliseWeights(const std::vector<std::uint32_t>& particles) {
+  weightsStale_ = true; // the clusters read them at the next step
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, particles.size(), 1024), [&](const auto& r) {
     for (std::size_t k = r.begin(); k != r.end(); ++k) normaliseParticle(particles[k]);
   });
@@ -453,8 +524,8 @@ Solver::MembershipTable Solver::memberships() const {
 }
 
 std::size_t Solver::passesPerStep() const {
-  return static_cast<std::size_t>(options_.substeps) *
-             static_cast<std::size_t>(2 * options_.iterations) +
+  return static_cast<std::size_t>(options_.substeps) * static_cast<std::size_t>(options_.iterations) *
+             static_cast<std::size_t>(2 + 2 * options_.cgIterations) +
          2;
 }
 
@@ -462,6 +533,7 @@ std::size_t Solver::passesPerStep() const {
 // Pins, state, materials
 
 void Solver::setPinned(const std::vector<std::uint32_t>& particles) {
+  coarseStale_ = true; // the coarse level holds only free particles
   const std::size_t np = body_->particleCount();
   std::vector<std::uint32_t> ids = particles;
   std::sort(ids.begin(), ids.end());
@@ -493,27 +565,12 @@ void Solver::setPinned(const std::vector<std::uint32_t>& particles) {
 }
 
 void Solver::updateFitMasses(const std::vector<std::uint8_t>& previousPinned) {
-  // Pinned particles weigh pinnedMassScale times their mass in the fits, so a cluster holding
-  // pins follows them (the limit of an infinitely heavy particle) instead of the pins being
-  // a minority vote in its rigid fit.
+  // Pins are boundary conditions of the energy: a pinned particle keeps its mass in the
+  // fits (the implicit step converges to the pinned answer without weighting pins up).
+  (void)previousPinned;
   const std::size_t np = body_->particleCount();
   fitMass_.resize(np);
-  for (std::size_t p = 0; p < np; ++p)
-    fitMass_[p] = body_->masses[p] * (pinnedFlag_[p] ? options_.pinnedMassScale : 1.0);
-  bool any = false;
-  for (auto& c : clusters_) {
-    bool changed = false;
-    for (std::uint32_t p : c.particles)
-      changed = changed || (p < previousPinned.size() ? previousPinned[p] : 0) != pinnedFlag_[p];
-    if (!changed) continue;
-    any = true;
-    const std::vector<Eigen::Vector3d> rest = c.restPos;
-    const std::vector<std::uint32_t> ps = c.particles;
-    finishCluster(c, [&](std::uint32_t p) {
-      return rest[std::lower_bound(ps.begin(), ps.end(), p) - ps.begin()];
-    });
-  }
-  if (any) rebuildMemberships();
+  for (std::size_t p = 0; p < np; ++p) fitMass_[p] = fitMassOf(body_->masses[p]);
 }
 
 void Solver::setPinnedTargets(const std::vector<Eigen::Vector3d>& targets) {
@@ -532,6 +589,7 @@ void Solver::setMaterial(std::size_t tissue, const Material& material) {
     throw InputError("setMaterial: tissue " + std::to_string(tissue) + " does not exist (" +
                      std::to_string(materials_.size()) + " materials)");
   validateMaterial(material, tissue);
+  weightsStale_ = true; // the stiffness follows the modulus
   const bool prestrainChanged = material.prestrain != materials_[tissue].prestrain;
   materials_[tissue] = material;
   if (prestrainChanged)
@@ -565,15 +623,14 @@ Eigen::Matrix3d Solver::currentApq(const Cluster& c, Eigen::Vector3d& outCentre)
   Eigen::Vector3d sx = Eigen::Vector3d::Zero();
   Eigen::Matrix3d apq = Eigen::Matrix3d::Zero();
   for (std::size_t k = 0; k < c.particles.size(); ++k) {
-    const std::uint32_t p = c.particles[k];
-    const double m = fitMass_[p];
-    const Eigen::Vector3d d = x_[p] - ref;
+    const double m = c.wm[k];
+    const Eigen::Vector3d d = x_[c.particles[k]] - ref;
     sx += m * d;
     apq.noalias() += (m * d) * c.q[k].transpose();
   }
-  const Eigen::Vector3d dc = sx / c.mass;
+  const Eigen::Vector3d dc = sx / c.massW;
   outCentre = ref + dc;
-  apq.noalias() -= dc * c.sumMq.transpose();
+  apq.noalias() -= (c.massW * dc) * c.qBar.transpose();
   return apq;
 }
 
@@ -585,7 +642,7 @@ void Solver::fitClusters() {
       const std::size_t n = c.particles.size();
       c.fitOk = false;
       c.inverted = false;
-      if (n == 0 || !(c.mass > 0.0)) continue;
+      if (n == 0 || !(c.massW > 0.0)) continue;
       c.F = currentApq(c, c.xc) * c.aqqInv;
       const Eigen::Matrix3d fe = c.F * c.FpInv;
       if (!fe.allFinite() || !c.xc.allFinite()) continue;
@@ -605,50 +662,360 @@ void Solver::fitClusters() {
       c.inverted = s[2] < 0.0;
       c.sigma = s;
       c.V = v;
-      c.T = (u * v.transpose()) * c.Fp;
-      c.fitOk = c.T.allFinite();
+      // Two projections of Fe: the nearest rotation R (shear energy) and the nearest
+      // volume-preserving map U diag(s / det^(1/3)) V^T (volume energy; R when inverted).
+      // Their stiffness-weighted mean is the goal: with the two fixed, the sum of the two
+      // energies is k |x - goal|^2 / 2 plus a constant, k = k_mu + k_lambda.
+      const Eigen::Matrix3d rot = u * v.transpose();
+      const double det = s.prod();
+      const Eigen::Matrix3d vol =
+          det > 0.0 ? Eigen::Matrix3d(u * (s / std::cbrt(det)).asDiagonal() * v.transpose()) : rot;
+      c.rotFp = rot * c.Fp;
+      c.volFp = vol * c.Fp;
+      c.T = (1.0 - c.volShare) * c.rotFp + c.volShare * c.volFp;
+      c.fitOk = c.T.allFinite() && c.F.allFinite() && c.kAff > 0.0;
     }
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       const Cluster& c = clusters_[ci];
       Pose& pose = poses_[ci];
-      pose.T = c.T;
+      pose.F = c.F;
+      pose.B = (c.F - c.T) * c.aqqInv;
+      pose.aInv = c.aqqInv;
       pose.xc = c.xc;
-      pose.alpha = c.fitOk ? materials_[c.tissue].stiffness : 0.0;
+      pose.qBar = c.qBar;
+      pose.kNon = c.fitOk ? c.kNon : 0.0;
+      pose.kAff = c.fitOk ? c.kAff : 0.0;
+      pose.invMassW = c.massW > 0.0 ? 1.0 / c.massW : 0.0;
     }
   });
 }
 
-void Solver::applyGoals() {
+double Solver::dot(const std::vector<Eigen::Vector3d>& a, const std::vector<Eigen::Vector3d>& b) const {
+  return blockReduce<double>(
+      a.size(), 4096,
+      [&](std::size_t lo, std::size_t hi) {
+        double s = 0.0;
+        for (std::size_t p = lo; p < hi; ++p) s += a[p].dot(b[p]);
+        return s;
+      },
+      [](double u, double w) { return u + w; });
+}
+
+void Solver::residual(double h) {
+  // r = b - A x for the free particles: the inertial pull m (y - x) / h^2 plus every
+  // cluster's pull k W (goal - x), with the goals of the last fit; and the diagonal of A.
+  const double ih2 = 1.0 / (h * h);
   const std::size_t np = x_.size();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p) {
-      if (pinnedFlag_[p]) continue;
-      const Eigen::Vector3d xp = x_[p];
-      Eigen::Vector3d dx = Eigen::Vector3d::Zero();
-      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
-        const Pose& c = poses_[memCluster_[m]];
-        if (c.alpha == 0.0) continue; // failed fit: no goal
-        dx += (memWeight_[m] * c.alpha) * (c.T * memQ_[m] + c.xc - xp);
+      if (pinnedFlag_[p]) {
+        res_[p].setZero();
+        diag_[p] = 1.0;
+        continue;
       }
-      x_[p] = xp + dx;
+      const Eigen::Vector3d xp = x_[p];
+      const double m = body_->masses[p];
+      Eigen::Vector3d f = (m * ih2) * (y_[p] - xp);
+      double d = m * ih2;
+      for (std::uint32_t k = memRows_.begin(p); k < memRows_.end(p); ++k) {
+        const Pose& c = poses_[memCluster_[k]];
+        if (c.kAff == 0.0) continue; // failed fit: no force
+        const double w = memWeight_[k] * fitMass_[p];
+        const Eigen::Vector3d q = memQ_[k] - c.qBar;
+        f -= w * (c.kNon * (xp - c.xc - c.F * q) + c.kAff * (c.B * q));
+        const Eigen::Vector3d aq = c.aInv * q;
+        d += c.kNon * w * std::max(0.0, 1.0 - w * c.invMassW - w * q.dot(aq)) + c.kAff * w * w * aq.squaredNorm();
+      }
+      res_[p] = f;
+      diag_[p] = d > 0.0 ? d : 1.0;
     }
   });
+}
+
+void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eigen::Vector3d>& out, double h) {
+  // A u = M u / h^2 + sum_c W [k_non (u - mean_c(u) - F_c(u) q) + k_aff F_c(u) A_qq^-1 q], with
+  // mean_c the W-weighted mean and F_c(u) = sum W (u - mean) q^T A_qq^-1 the affine fit of u.
+  const double ih2 = 1.0 / (h * h);
+  clusterF_.resize(clusters_.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
+    for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
+      const Cluster& c = clusters_[ci];
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d g = Eigen::Matrix3d::Zero();
+      for (std::size_t k = 0; k < c.particles.size(); ++k) {
+        const Eigen::Vector3d wu = c.wm[k] * u[c.particles[k]];
+        sum += wu;
+        g.noalias() += wu * (c.q[k] - c.qBar).transpose();
+      }
+      clusterMean_[ci] = sum * poses_[ci].invMassW;
+      clusterF_[ci] = g * c.aqqInv; // sum W (u - mean) q^T = sum W u q^T, as sum W q = 0
+    }
+  });
+  const std::size_t np = x_.size();
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p) {
+      if (pinnedFlag_[p]) {
+        out[p].setZero();
+        continue;
+      }
+      const Eigen::Vector3d up = u[p];
+      Eigen::Vector3d a = (body_->masses[p] * ih2) * up;
+      for (std::uint32_t k = memRows_.begin(p); k < memRows_.end(p); ++k) {
+        const std::uint32_t c = memCluster_[k];
+        const Pose& pose = poses_[c];
+        if (pose.kAff == 0.0) continue;
+        const Eigen::Vector3d q = memQ_[k] - pose.qBar;
+        const Eigen::Matrix3d& fu = clusterF_[c];
+        a += (memWeight_[k] * fitMass_[p]) *
+             (pose.kNon * (up - clusterMean_[c] - fu * q) + pose.kAff * (fu * (pose.aInv * q)));
+      }
+      out[p] = a;
+    }
+  });
+}
+
+// The coarse space of the two-level preconditioner: one function per cluster, its partition
+// weight w_ic on the free particles. Together they hold every translation (the weights sum
+// to one), which the Jacobi part cannot move when K >> M / h^2, and smooth fields at the
+// cluster scale (bending). A_H = Phi^T A Phi, with A's terms written per particle and per
+// cluster e, t_e(c) = sum_{i in e} W_ie w_ic and g_e(c) = sum_{i in e} W_ie w_ic q_i:
+//   A_H = sum_i s_i phi(i) phi(i)^T
+//       - sum_e k_non,e (t_e t_e^T / M_e + g_e^T A_e^-1 g_e) + sum_e k_aff,e g_e^T A_e^-2 g_e,
+//   s_i = m_i / h^2 + sum_e k_non,e W_ie.
+struct Solver::Coarse {
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt;
+  double h = 0.0;
+  bool ok = false;
+  Eigen::VectorXd rhs;
+};
+
+Solver::~Solver() = default;
+
+namespace {
+
+// Sparse rows gathered through a dense scratch (per thread), in ascending column order.
+struct CoarseEntry {
+  std::uint32_t col;
+  double t;
+  Eigen::Vector3d g;
+};
+using CoarseRow = std::vector<CoarseEntry>;
+
+template <class Each>
+void gatherRow(std::size_t n, Each each, CoarseRow& out) {
+  thread_local std::vector<double> dense;
+  thread_local std::vector<Eigen::Vector3d> denseG;
+  thread_local std::vector<std::uint8_t> seenFlag;
+  thread_local std::vector<std::uint32_t> seen;
+  dense.resize(n, 0.0);
+  denseG.resize(n, Eigen::Vector3d::Zero());
+  seenFlag.resize(n, 0);
+  seen.clear();
+  each([&](std::uint32_t d, double v, const Eigen::Vector3d& g) {
+    if (!seenFlag[d]) {
+      seenFlag[d] = 1;
+      seen.push_back(d);
+    }
+    dense[d] += v;
+    denseG[d] += g;
+  });
+  std::sort(seen.begin(), seen.end());
+  out.clear();
+  for (std::uint32_t d : seen) {
+    out.push_back({d, dense[d], denseG[d]});
+    dense[d] = 0.0;
+    denseG[d].setZero();
+    seenFlag[d] = 0;
+  }
+}
+
+} // namespace
+
+void Solver::buildCoarse(double h) {
+  if (!coarse_) coarse_ = std::make_unique<Coarse>();
+  Coarse& co = *coarse_;
+  const std::size_t nc = clusters_.size(), np = x_.size();
+  const double ih2 = 1.0 / (h * h);
+  std::vector<double> sdiag(np, 0.0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p) {
+      if (pinnedFlag_[p]) continue;
+      double sp = body_->masses[p] * ih2;
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
+        sp += clusters_[memCluster_[m]].kNon * memWeight_[m] * fitMass_[p];
+      sdiag[p] = sp;
+    }
+  });
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+  std::vector<CoarseRow> t(nc); // t_e and g_e over the clusters that share a free member with e
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nc, 4), [&](const auto& r) {
+    for (std::size_t e = r.begin(); e != r.end(); ++e) {
+      const Cluster& ce = clusters_[e];
+      gatherRow(nc, [&](auto&& add) {
+        for (std::size_t k = 0; k < ce.particles.size(); ++k) {
+          const std::uint32_t p = ce.particles[k];
+          if (pinnedFlag_[p]) continue;
+          const Eigen::Vector3d q = ce.q[k] - ce.qBar;
+          for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+            const double v = ce.wm[k] * memWeight_[m];
+            add(memCluster_[m], v, Eigen::Vector3d(v * q));
+          }
+        }
+      }, t[e]);
+    }
+  });
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> inv(nc); // (e, index in t[e])
+  for (std::size_t e = 0; e < nc; ++e)
+    for (std::size_t k = 0; k < t[e].size(); ++k)
+      inv[t[e][k].col].emplace_back(static_cast<std::uint32_t>(e), static_cast<std::uint32_t>(k));
+  std::vector<CoarseRow> rows(nc);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nc, 4), [&](const auto& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c) {
+      const Cluster& cc = clusters_[c];
+      gatherRow(nc, [&](auto&& add) {
+        for (std::size_t k = 0; k < cc.particles.size(); ++k) {
+          const std::uint32_t p = cc.particles[k];
+          if (pinnedFlag_[p]) continue;
+          const double wc = cc.wm[k] / fitMass_[p];
+          for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
+            add(memCluster_[m], wc * memWeight_[m] * sdiag[p], zero);
+        }
+        for (const auto& [e, at] : inv[c]) {
+          const Cluster& ce = clusters_[e];
+          if (!(ce.massW > 0.0)) continue;
+          const CoarseEntry& ec = t[e][at];
+          const Eigen::Vector3d gi = ce.aqqInv * ec.g;
+          const Eigen::Vector3d gii = ce.aqqInv * gi;
+          for (const CoarseEntry& ed : t[e])
+            add(ed.col, -ce.kNon * (ec.t * ed.t / ce.massW + gi.dot(ed.g)) + ce.kAff * gii.dot(ed.g), zero);
+        }
+      }, rows[c]);
+    }
+  });
+  std::vector<Eigen::Triplet<double>> entries;
+  for (std::size_t c = 0; c < nc; ++c) {
+    bool diagonal = false;
+    for (const CoarseEntry& en : rows[c]) {
+      if (en.col == c) {
+        diagonal = en.t > 0.0;
+        if (!diagonal) continue;
+      }
+      entries.emplace_back(static_cast<int>(c), static_cast<int>(en.col), en.t);
+    }
+    if (!diagonal) entries.emplace_back(static_cast<int>(c), static_cast<int>(c), 1.0); // no free member
+  }
+  Eigen::SparseMatrix<double> a(static_cast<Eigen::Index>(nc), static_cast<Eigen::Index>(nc));
+  a.setFromTriplets(entries.begin(), entries.end());
+  co.ldlt.compute(a);
+  co.ok = co.ldlt.info() == Eigen::Success;
+  co.h = h;
+  co.rhs.resize(static_cast<Eigen::Index>(nc));
+}
+
+double Solver::precondition() {
+  // pre = D^-1 r + Phi A_H^-1 Phi^T r; returns r . pre.
+  const std::size_t np = x_.size();
+  const bool coarse = coarse_ && coarse_->ok;
+  Eigen::VectorXd y;
+  if (coarse) {
+    Coarse& co = *coarse_;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
+      for (std::size_t c = r.begin(); c != r.end(); ++c) {
+        const Cluster& cl = clusters_[c];
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        for (std::size_t k = 0; k < cl.particles.size(); ++k)
+          sum += (cl.wm[k] / fitMass_[cl.particles[k]]) * res_[cl.particles[k]];
+        clusterMean_[c] = sum; // reused as the coarse right-hand side
+      }
+    });
+    y.resize(static_cast<Eigen::Index>(3 * clusters_.size()));
+    for (int axis = 0; axis < 3; ++axis) {
+      for (std::size_t c = 0; c < clusters_.size(); ++c) co.rhs[static_cast<Eigen::Index>(c)] = clusterMean_[c][axis];
+      y.segment(static_cast<Eigen::Index>(axis * clusters_.size()), static_cast<Eigen::Index>(clusters_.size())) =
+          co.ldlt.solve(co.rhs);
+    }
+  }
+  const std::size_t nc = clusters_.size();
+  return blockReduce<double>(
+      np, 4096,
+      [&](std::size_t b, std::size_t e) {
+        double s = 0.0;
+        for (std::size_t p = b; p < e; ++p) {
+          if (pinnedFlag_[p]) {
+            pre_[p].setZero();
+            continue;
+          }
+          Eigen::Vector3d z = res_[p] / diag_[p];
+          if (coarse)
+            for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+              const std::size_t c = memCluster_[m];
+              z += memWeight_[m] * Eigen::Vector3d(y[static_cast<Eigen::Index>(c)],
+                                                   y[static_cast<Eigen::Index>(nc + c)],
+                                                   y[static_cast<Eigen::Index>(2 * nc + c)]);
+            }
+          pre_[p] = z;
+          s += res_[p].dot(z);
+        }
+        return s;
+      },
+      [](double u, double w) { return u + w; });
+}
+
+std::pair<double, double> Solver::solveGlobal(double h) {
+  // Preconditioned conjugate gradients on A x = b with the local step's goals fixed (the
+  // global step of projective dynamics), from the current x, Jacobi preconditioned. A does
+  // not change within a step and needs no factorisation, so cuts cost nothing here.
+  const std::size_t np = x_.size();
+  for (auto* v : {&res_, &dir_, &adir_, &pre_}) v->resize(np);
+  diag_.resize(np);
+  clusterMean_.resize(clusters_.size());
+  if (!coarse_ || !coarse_->ok || coarse_->h != h || coarseStale_) {
+    buildCoarse(h);
+    coarseStale_ = false;
+  }
+  residual(h);
+  double rz = precondition();
+  dir_ = pre_;
+  const double rz0 = rz;
+  for (int it = 0; it < options_.cgIterations && rz > 0.0; ++it) {
+    applyMatrix(dir_, adir_, h);
+    const double pap = dot(dir_, adir_);
+    if (!(pap > 0.0) || !std::isfinite(pap)) break;
+    const double alpha = rz / pap;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
+      for (std::size_t p = r.begin(); p != r.end(); ++p) {
+        x_[p] += alpha * dir_[p];
+        res_[p] -= alpha * adir_[p];
+      }
+    });
+    const double next = precondition();
+    if (next <= options_.tolerance * options_.tolerance * rz0) {
+      rz = next;
+      break;
+    }
+    const double beta = next / rz;
+    rz = next;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
+      for (std::size_t p = r.begin(); p != r.end(); ++p) dir_[p] = pre_[p] + beta * dir_[p];
+    });
+  }
+  return {rz0, std::max(rz, 0.0)};
 }
 
 void Solver::damp(double h) {
   bool any = false;
-  for (const auto& m : materials_) any = any || m.damping > 0.0;
+  for (const auto& m : materials_) any = any || m.viscosity > 0.0;
   if (!any) return;
-  std::vector<double> factor(materials_.size());
-  for (std::size_t t = 0; t < factor.size(); ++t)
-    factor[t] = 1.0 - std::pow(1.0 - materials_[t].damping, h / options_.dampingReferenceDt);
+  // Kelvin-Voigt viscosity: the viscous stress 2 eta (strain rate) beside the elastic 2 mu
+  // (strain) gives each cluster a damping rate k_mu eta / mu (1/s) on its non-rigid velocity,
+  // applied implicitly over the step (v_rigid + (v - v_rigid) / (1 + rate h)).
   // Rigid velocity of each cluster: linear and angular momentum about its centre.
   poses_.resize(clusters_.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       Cluster& c = clusters_[ci];
       const std::size_t n = c.particles.size();
-      if (n == 0 || !(c.mass > 0.0) || !c.xc.allFinite()) {
+      if (n == 0 || !(c.mass > 0.0) || !c.xc.allFinite() || !(c.kNon > 0.0)) {
         c.dampOk = false;
         continue;
       }
@@ -681,7 +1048,9 @@ void Solver::damp(double h) {
       pose.vc = c.vc;
       pose.omega = c.omega;
       pose.dampCentre = c.dampCentre;
-      pose.damp = c.dampOk ? factor[c.tissue] : 0.0;
+      const Material& mat = materials_[c.tissue];
+      const double rate = c.kNon * mat.viscosity / mat.shearModulus();
+      pose.damp = c.dampOk ? 1.0 - 1.0 / (1.0 + rate * h) : 0.0;
     }
   });
   const std::size_t np = x_.size();
@@ -748,22 +1117,30 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
   for (int s = 0; s < substeps; ++s) {
     xPrev_ = x_;
     const double frac = static_cast<double>(s + 1) / substeps;
-    // Free flight; pins move linearly from where the step started to their targets.
+    // Implicit Euler: x minimises |x - y|_M^2 / (2 h^2) + E(x) with y = x + h v + h^2 g the
+    // inertial target, from the guess x + h v; pins move linearly to their targets.
+    y_.resize(np);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {
       for (std::size_t p = r.begin(); p != r.end(); ++p) {
         if (pinnedFlag_[p]) continue;
-        v_[p] += h * g;
+        // The guess leaves gravity out: a stiff body resists h^2 g almost entirely, and a
+        // guess that carries it hands the iterations a large smooth residual to undo.
         x_[p] += h * v_[p];
+        y_[p] = x_[p] + (h * h) * g;
       }
     });
     for (std::size_t k = 0; k < pinned_.size(); ++k)
       x_[pinned_[k]] = pinStart_[k] + frac * (pinTarget_[k] - pinStart_[k]);
     std::size_t inverted = 0;
+    double first = 0.0, last = 0.0;
     for (int it = 0; it < options_.iterations; ++it) {
-      fitClusters();
+      fitClusters(); // local step: each cluster's goals at the current x
       for (const auto& c : clusters_) inverted += c.inverted ? 1 : 0;
-      applyGoals();
+      const auto [r0, r1] = solveGlobal(h);
+      if (it == 0) first = r0;
+      last = r1;
     }
+    counters_.residual = std::max(counters_.residual, first > 0.0 ? std::sqrt(last / first) : 0.0);
     counters_.invertedClusters += inverted;
     counters_.clusterFits += clusters_.size() * static_cast<std::size_t>(options_.iterations);
     counters_.particleSubsteps += np;
@@ -848,6 +1225,8 @@ void Solver::step() {
     }
   pinStart_.resize(pinned_.size());
   for (std::size_t k = 0; k < pinned_.size(); ++k) pinStart_[k] = x_[pinned_[k]];
+  refreshWeightsIfStale();
+  counters_.residual = 0.0;
   // Kept in members so a step allocates nothing (fresh pages cost more than the copy).
   savedX_ = x_;
   savedV_ = v_;
@@ -882,6 +1261,7 @@ void Solver::step() {
       throw UnstableError(m.str());
     }
   }
+  counters_.maxResidual = std::max(counters_.maxResidual, counters_.residual);
   lastGood_ = x_;
   time_ += options_.dt;
   ++stepIndex_;
@@ -916,25 +1296,40 @@ double Solver::kineticEnergy() const {
 
 double Solver::elasticEnergy() const {
   if (poses_.size() != clusters_.size()) return 0.0;
-  const double h = options_.dt / options_.substeps;
-  return 0.5 / (h * h) *
-         blockReduce<double>(
-             x_.size(), 4096,
-             [&](std::size_t b, std::size_t e) {
-               double s = 0.0;
-               for (std::size_t p = b; p < e; ++p) {
-                 if (pinnedFlag_[p]) continue;
-                 double sp = 0.0;
-                 for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
-                   const Pose& c = poses_[memCluster_[m]];
-                   if (c.alpha == 0.0) continue;
-                   sp += memWeight_[m] * c.alpha * (c.T * memQ_[m] + c.xc - x_[p]).squaredNorm();
-                 }
-                 s += body_->masses[p] * sp;
-               }
-               return s;
-             },
-             [](double a, double b) { return a + b; });
+  return blockReduce<double>(
+      clusters_.size(), 64,
+      [&](std::size_t b, std::size_t e) {
+        double s = 0.0;
+        for (std::size_t ci = b; ci < e; ++ci) {
+          const Cluster& c = clusters_[ci];
+          if (!c.fitOk) continue;
+          double rest = 0.0;
+          for (std::size_t k = 0; k < c.particles.size(); ++k) {
+            const Eigen::Vector3d d = x_[c.particles[k]] - c.xc, q = c.q[k] - c.qBar;
+            rest += c.wm[k] * (d - c.F * q).squaredNorm();
+          }
+          const Material& mat = materials_[c.tissue];
+          s += 0.5 * c.kNon * rest + c.volume * (mat.shearModulus() * (c.F - c.rotFp).squaredNorm() +
+                                                 1.5 * mat.lameLambda() * (c.F - c.volFp).squaredNorm());
+        }
+        return s;
+      },
+      [](double u, double w) { return u + w; });
+}
+
+std::vector<Eigen::Vector3d> Solver::pinForces() const {
+  std::vector<Eigen::Vector3d> out(pinned_.size(), Eigen::Vector3d::Zero());
+  if (poses_.size() != clusters_.size()) return out;
+  for (std::size_t k = 0; k < pinned_.size(); ++k) {
+    const std::uint32_t p = pinned_[k];
+    for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+      const Pose& c = poses_[memCluster_[m]];
+      if (c.kAff == 0.0) continue;
+      const Eigen::Vector3d q = memQ_[m] - c.qBar;
+      out[k] -= (memWeight_[m] * fitMass_[p]) * (c.kNon * (x_[p] - c.xc - c.F * q) + c.kAff * (c.B * q));
+    }
+  }
+  return out;
 }
 
 double Solver::potentialEnergy() const {
@@ -961,8 +1356,7 @@ std::vector<double> Solver::strain() const {
 
 std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
   // Each cluster's affine fit of the current positions, F_c = A_pq A_qq^-1, maps the
-  // prestrained offsets q = (1 - prestrain) (r - c); times (1 - prestrain) it maps the rest
-  // offsets. A particle's F blends its clusters' with the partition weights: the gradient at
+  // prestrained offsets q = S (r - c), S = diag(1 - prestrain); F_c S maps the rest offsets. A particle's F blends its clusters' with the partition weights: the gradient at
   // the scale the solver resolves. (Neighbouring particles in different clusters follow
   // different goals, most of all under prestrain, so a gradient over one ring of neighbours
   // reads those sub-cluster offsets as strains far above 1.) Particles in no cluster take the
@@ -973,9 +1367,10 @@ std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       const Cluster& c = clusters_[ci];
-      if (c.particles.empty() || !(c.mass > 0.0)) continue;
+      if (c.particles.empty() || !(c.massW > 0.0)) continue;
       Eigen::Vector3d centre;
-      fc[ci] = (1.0 - materials_[c.tissue].prestrain) * currentApq(c, centre) * c.aqqInv;
+      const Eigen::Vector3d shrink = Eigen::Vector3d::Ones() - materials_[c.tissue].prestrain;
+      fc[ci] = currentApq(c, centre) * c.aqqInv * shrink.asDiagonal();
     }
   });
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 1024), [&](const auto& r) {

@@ -144,16 +144,13 @@ void Solver::updateFitMassesAfter(const TopologyChange& change) {
   std::vector<std::uint8_t>& flag = scratch_.massChanged;
   flag.assign(np, 0);
   fitMass_.resize(np, 0.0);
-  auto fitMassOf = [&](std::size_t p) {
-    return body.masses[p] * (pinnedFlag_[p] ? options_.pinnedMassScale : 1.0);
-  };
   for (std::uint32_t p : change.touchedParticles) {
-    const double m = fitMassOf(p);
+    const double m = fitMassOf(body.masses[p]);
     flag[p] = p >= oldNp || m != fitMass_[p] ? 1 : 0;
     fitMass_[p] = m;
   }
   if (!options_.incrementalTopology)
-    for (std::size_t p = 0; p < np; ++p) fitMass_[p] = fitMassOf(p);
+    for (std::size_t p = 0; p < np; ++p) fitMass_[p] = fitMassOf(body.masses[p]);
 }
 
 void Solver::updateNeighbourhoods(const TopologyChange& change) {
@@ -172,6 +169,7 @@ void Solver::updateNeighbourhoods(const TopologyChange& change) {
 void Solver::applyTopologyChange(const TopologyChange& change) {
   ChangeIndex index;
   checkChange(change, index);
+  weightsStale_ = true;
   // A fade in progress would straddle the change; settle it first.
   finishRecluster();
   const double energyBefore = kineticEnergy() + potentialEnergy();
@@ -431,6 +429,7 @@ void Solver::settleClusters(const ChangeIndex& index, ClusterPass& pass) {
 }
 
 void Solver::patchMembershipsAfterTopology(MembershipPatch& patch) {
+  weightsStale_ = true; // the clusters read them at the next step
   // Rows outside redoRows keep their shape: their clusters kept their index, and only the
   // entries of inPlace clusters get their new member index and offset. Rows in redoRows are
   // rebuilt from the untouched clusters of their old row and the fromList clusters that hold
@@ -526,6 +525,7 @@ void Solver::finishRecluster() {
 
 void Solver::patchMemberships(std::int64_t removed, bool appended,
                               const std::vector<std::uint32_t>& renormalise) {
+  weightsStale_ = true; // the clusters read them at the next step
   // One streaming pass over the particle-major arrays instead of a rebuild: drop the entries
   // of the removed cluster (ids above it shift down by one, as in clusters_), and append the
   // entries of the cluster added last (the largest id, so lists stay sorted). The result is

@@ -35,6 +35,7 @@ json toJson(const StabilitySection& s) {
             {"kinetic_energy_g_mm2_s2", num(c.kineticEnergy)},
             {"elastic_energy_g_mm2_s2", num(c.elasticEnergy)},
             {"energy_drift_g_mm2_s2", num(c.energyDrift)},
+            {"residual_max", num(c.maxResidual)},
             {"steps_rerun", c.stepsRerun},
             {"reclusterings", c.reclusterings},
             {"clusters", s.clusters},

@@ -236,6 +236,7 @@ engine::SimulationOptions simulationOptions(const Scenario& sc, const StagePlan&
     so.dt = sc.simulation.dt;
     so.substeps = sc.simulation.substeps;
     so.iterations = sc.simulation.iterations;
+    so.cgIterations = sc.simulation.cgIterations;
     so.gravity = sc.simulation.gravity;
     so.clusters.count = std::size_t(std::max(0, sc.simulation.physics->clusters));
     so.clusters.radius = sc.simulation.physics->clusterRadiusMm;

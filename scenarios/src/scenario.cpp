@@ -16,6 +16,7 @@
 
 #include "incise/base/error.h"
 #include "incise/base/format.h"
+#include "incise/scenarios/materials.h"
 #include "scenario_tree.h"
 
 namespace incise::scenarios {
@@ -331,18 +332,55 @@ void readVolume(Context& ctx, const TreeNode& n) {
   c.whole(n, "max_voxels", "volume", v.maxVoxels, atLeast(1));
 }
 
+// Keys of earlier versions, with what replaced them.
+void refuseOldMaterialKeys(Checker& c, const TreeNode& n, const std::string& path) {
+  const std::pair<const char*, const char*> old[] = {
+      {"stiffness", "youngs_modulus_kpa (Young's modulus, kPa; skin about 100) and poisson_ratio"},
+      {"damping", "viscosity_pa_s (Kelvin-Voigt shear viscosity, Pa s; soft tissue about 2..10)"},
+      {"density", "density_kg_m3 (kg/m^3; soft tissue about 1000..1100)"},
+      {"edge_stiffness", "youngs_modulus_kpa (the tissue's modulus sets every stiffness)"}};
+  for (const auto& [key, instead] : old)
+    if (const TreeNode* e = n.find(key))
+      c.error(*e, join(path, key) + " is no longer a material key: materials are physical; use " +
+                      std::string(instead));
+}
+
+void readPrestrain(Checker& c, const TreeNode& n, const std::string& path, engine::Material& m) {
+  const TreeNode* p = n.find("prestrain");
+  if (!p)
+    return;
+  const Range range{0, 0.5, false, true};
+  const std::string pp = join(path, "prestrain");
+  if (p->kind == Kind::Sequence) {
+    if (auto v = c.vec3(*p, pp, range))
+      m.prestrain = *v;
+  } else if (auto v = c.number(*p, pp, range)) {
+    m.prestrain = Eigen::Vector3d::Constant(*v);
+  }
+}
+
 void readMaterial(Checker& c, const TreeNode& n, const std::string& path, engine::Material& m) {
+  if (n.kind == Kind::Scalar) { // a preset's name
+    if (auto k = c.choice(n, path, scenarios::materialPresetNames()))
+      m = scenarios::materialPreset(scenarios::materialPresetNames()[*k], m.name);
+    return;
+  }
   if (!c.isMap(n, path))
     return;
-  c.checkKeys(n, path, {"density", "stiffness", "damping", "prestrain", "edge_stiffness", "plasticity"});
-  c.num(n, "density", path, m.density, above(0));
-  c.num(n, "stiffness", path, m.stiffness, Range{0, 1, true, false});
-  c.num(n, "damping", path, m.damping, closed(0, 1));
-  c.num(n, "prestrain", path, m.prestrain, Range{0, 0.5, false, true});
-  // Known, so that the message names what to use instead of calling it a typo.
-  if (const TreeNode* e = n.find("edge_stiffness"))
-    c.error(*e, join(path, "edge_stiffness") + " is not supported: it never acted on the "
-                "simulation; set " + join(path, "stiffness") + " (shape-matching stiffness, (0, 1]) instead");
+  c.checkKeys(n, path, {"preset", "density_kg_m3", "youngs_modulus_kpa", "poisson_ratio", "viscosity_pa_s",
+                        "prestrain", "plasticity", "stiffness", "damping", "density", "edge_stiffness"});
+  refuseOldMaterialKeys(c, n, path);
+  if (const TreeNode* pr = n.find("preset"))
+    if (auto k = c.choice(*pr, join(path, "preset"), scenarios::materialPresetNames()))
+      m = scenarios::materialPreset(scenarios::materialPresetNames()[*k], m.name);
+  double density = m.density * 1e6, modulus = m.youngsModulus * 1e-3;
+  c.num(n, "density_kg_m3", path, density, Range{1, 1e5, false, false});
+  c.num(n, "youngs_modulus_kpa", path, modulus, Range{0, 1e5, true, false});
+  m.density = density * 1e-6;      // kg/m^3 to g/mm^3
+  m.youngsModulus = modulus * 1e3; // kPa to Pa (= g/(mm s^2))
+  c.num(n, "poisson_ratio", path, m.poissonRatio, closed(0, 0.49));
+  c.num(n, "viscosity_pa_s", path, m.viscosity, closed(0, 1e5));
+  readPrestrain(c, n, path, m);
   if (const TreeNode* p = n.find("plasticity")) {
     const std::string pp = join(path, "plasticity");
     if (c.isMap(*p, pp)) {
@@ -423,6 +461,10 @@ void readTissues(Context& ctx, const TreeNode& n) {
       c.error(t, path + " needs range: [min, max] or iso: value (volume units)");
     }
     tissue.material.name = tissue.name;
+    // A tissue named like a preset starts from it; its material section overrides.
+    for (const std::string& preset : scenarios::materialPresetNames())
+      if (preset == tissue.name)
+        tissue.material = scenarios::materialPreset(preset, tissue.name);
     if (const TreeNode* m = t.find("material"))
       readMaterial(c, *m, join(path, "material"), tissue.material);
     c.flag(t, "no_go", path, tissue.noGo);
@@ -588,7 +630,7 @@ void readSimulation(Context& ctx, const TreeNode* n) {
   }
   if (!c.isMap(*n, path))
     return;
-  c.checkKeys(*n, path, {"spacing_mm", "dt", "steps", "duration", "substeps", "iterations", "gravity",
+  c.checkKeys(*n, path, {"spacing_mm", "dt", "steps", "duration", "substeps", "iterations", "cg_iterations", "gravity",
                          "threads", "physics"});
   c.num(*n, "spacing_mm", path, sim.spacingMm, above(0));
   c.num(*n, "dt", path, sim.dt, closed(1e-6, 0.1));
@@ -610,6 +652,7 @@ void readSimulation(Context& ctx, const TreeNode* n) {
   }
   c.whole(*n, "substeps", path, sim.substeps, closed(1, 1000));
   c.whole(*n, "iterations", path, sim.iterations, closed(1, 1000));
+  c.whole(*n, "cg_iterations", path, sim.cgIterations, closed(1, 1000));
   c.vector3(*n, "gravity", path, sim.gravity);
   c.whole(*n, "threads", path, sim.threads, closed(0, 4096));
   if (const TreeNode* p = n->find("physics"))

@@ -139,7 +139,7 @@ void applyOverride(TreeNode& root, const std::string& override, std::vector<std:
   std::vector<Step> steps;
   if (eq == std::string::npos || !splitKey(override.substr(0, eq), steps)) {
     errors.push_back(label + ": expected KEY=VALUE with KEY a dotted path such as "
-                             "simulation.dt or tissues[0].material.stiffness");
+                             "simulation.dt or tissues[0].material.youngs_modulus_kpa");
     return;
   }
   TreeNode value;

@@ -218,7 +218,7 @@ volume:
 tissues:
   - name: tissue
     iso: 500
-    material: {stiffness: 0.5}
+    material: {youngs_modulus_kpa: 30}
 simulation:
   spacing_mm: 2
   dt: 0.1
@@ -267,10 +267,10 @@ TEST(ValidateCommand, UnknownKeySuggestsTheNearest) {
 
 TEST(ValidateCommand, OutOfRangeValueGivesFileLineAndColumn) {
   const fs::path dir = testDir();
-  writeText(dir / "range.yaml", smallWithLine(7, "    material: {stiffness: 1.5}"));
+  writeText(dir / "range.yaml", smallWithLine(7, "    material: {poisson_ratio: 0.7}"));
   const auto r = runIncise("validate " + shellQuote((dir / "range.yaml").string()), dir);
   expectRefused(r);
-  EXPECT_CONTAINS(r.err, "range.yaml:7:27: tissues[0].material.stiffness must be in (0, 1], got 1.5");
+  EXPECT_CONTAINS(r.err, "range.yaml:7:31: tissues[0].material.poisson_ratio must be in [0, 0.49], got 0.7");
 }
 
 TEST(ValidateCommand, BadOverrideIsNamed) {

@@ -200,19 +200,24 @@ TEST(RunPlausibility, HeldSlabRunsStableAndPlausible) {
   EXPECT_EQ(runAndCheckPlausibility(dir, physicsSlab(), "held", ""), 0);
 }
 
-TEST(RunPlausibility, OneSubstepOfALongStepEndsWithExit3) {
+TEST(RunPlausibility, OneSubstepOfALongStepStaysPlausible) {
+  // The implicit step holds the slab at any step length: one substep of 0.1 s ends stable.
   const fs::path dir = testDir();
   SlabCut cut = physicsSlab();
   cut.dt = 0.1;
-  cut.substepS = 0.1; // one substep of 0.1 s: the slab sinks far beyond its size
-  EXPECT_EQ(runAndCheckPlausibility(dir, cut, "dt0.1", ""), 3);
+  cut.substepS = 0.1;
+  EXPECT_EQ(runAndCheckPlausibility(dir, cut, "dt0.1", ""), 0);
 }
 
-TEST(RunPlausibility, HundredfoldGravityEndsWithExit3) {
+TEST(RunPlausibility, HundredfoldGravityOnJellyEndsWithExit3) {
+  // 10 Pa (a thousandth of fat) under a hundred times gravity sinks far beyond its size.
   const fs::path dir = testDir();
   SlabCut cut = physicsSlab();
   cut.dt = 0.1;
-  EXPECT_EQ(runAndCheckPlausibility(dir, cut, "g100", "--set 'simulation.gravity=[0, 0, -981000]'"), 3);
+  EXPECT_EQ(runAndCheckPlausibility(dir, cut, "g100",
+                                    "--set 'simulation.gravity=[0, 0, -981000]' "
+                                    "--set 'tissues[0].material.youngs_modulus_kpa=0.01'"),
+            3);
 }
 
 TEST(RunPlausibility, LargePlasticLimitEndsStableOrWithExit3) {

@@ -31,7 +31,7 @@ Scene makeScene(int n) {
   Scene s;
   const std::array<int, 3> cells{n, n, n};
   incise::engine::Material m;
-  m.stiffness = 0.5;
+  m.youngsModulus = 3e4;
   s.body = incise::engine::makeLatticeBody(cells, 1.0, m);
   s.options.clusters.count = s.body.particleCount() / 100;
   for (int k = 0; k <= n; ++k)

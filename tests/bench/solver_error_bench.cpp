@@ -1,6 +1,6 @@
 // Clustered shape matching: error against run time.
 //   BM_SolverError/cell/iterations/substeps: a pad like the default scenario's (40 x 30 x
-//     12 mm here, to keep the sweep short: stiffness 0.7, prestrain 0.05, damping 0.1, 12 mm
+//     12 mm here, to keep the sweep short: E 100 kPa, prestrain 0.05 along the skin, viscosity 10 Pa s, 12 mm
 //     clusters, sides and bottom pinned 2 mm deep, gravity, dt 1/60) runs 1 s; half way it is
 //     cut through along the plane y = 0 (cutBodyAlongPlane). The final displacement of every
 //     particle is compared with a reference run of the same body with 8 iterations and 8
@@ -44,9 +44,9 @@ Pad makePad(double cell) {
   incise::engine::Material m;
   m.name = "skin";
   m.density = 1.1e-3;
-  m.stiffness = 0.7;
-  m.damping = 0.1;
-  m.prestrain = 0.05;
+  m.youngsModulus = 1e5;
+  m.viscosity = 10.0;
+  m.prestrain = Eigen::Vector3d(0.05, 0.05, 0.0);
   const Eigen::Vector3d origin(-kSizeX / 2, -kSizeY / 2, -kSizeZ);
   pad.body = incise::engine::makeLatticeBody(cells, cell, m, origin);
   const double border = 2.0 + 1e-9;

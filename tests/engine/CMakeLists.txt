@@ -2,6 +2,7 @@ incise_add_test(NAME cube_polygons_test SOURCES cube_polygons_test.cpp LIBS inci
 target_include_directories(cube_polygons_test PRIVATE ${PROJECT_SOURCE_DIR}/engine/src)
 incise_add_test(NAME tissue_map_test SOURCES tissue_map_test.cpp LIBS incise_engine)
 incise_add_test(NAME solver_test SOURCES solver_test.cpp LIBS incise_engine)
+incise_add_test(NAME validation_test SOURCES validation_test.cpp LIBS incise_engine)
 incise_add_test(NAME clusters_test SOURCES clusters_test.cpp LIBS incise_engine)
 incise_add_test(NAME mls_test SOURCES mls_test.cpp LIBS incise_engine)
 incise_add_test(NAME stability_test SOURCES stability_test.cpp LIBS incise_engine)

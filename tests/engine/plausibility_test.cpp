@@ -31,19 +31,13 @@ std::optional<PlausibilityFailure> runChecked(Solver& s, PlausibilityMonitor& mo
   return std::nullopt;
 }
 
-/// Settings under which the bar holds: one goal pass per substep pulls a particle part of the
-/// way, so gravity's pull per substep (g h^2) must stay small against the cell size.
-SolverOptions holding() {
-  SolverOptions o;
-  o.substeps = 8;
-  o.iterations = 1;
-  return o;
-}
+/// The default settings: the implicit step holds a stiff bar at any step length.
+SolverOptions holding() { return SolverOptions{}; }
 
 TEST(Plausibility, BlockStandingOnItsPinnedBasePassesEveryCheck) {
   const std::array<int, 3> cells{4, 4, 3};
   Material m;
-  m.stiffness = 0.7;
+  m.youngsModulus = 1e5;
   const BodyDef body = makeLatticeBody(cells, 1.0, m);
   Solver s(body, holding());
   std::vector<std::uint32_t> base;
@@ -61,10 +55,12 @@ TEST(Plausibility, BlockStandingOnItsPinnedBasePassesEveryCheck) {
   EXPECT_TRUE(monitor.nearMisses().empty());
 }
 
-TEST(Plausibility, BarWithOneGoalPassPerStepSagsBeyondItsSize) {
-  // Default solver settings (one substep of 1/60 s, two passes): the 6 mm bar sags 8 mm in
-  // two steps, which the displacement check calls implausible.
-  const BodyDef body = makeLatticeBody(kBar, 1.0);
+TEST(Plausibility, VerySoftBarSagsBeyondItsSize) {
+  // A 6 mm bar of 10 Pa (a thousandth of the softest tissue) hangs from its pinned end
+  // further than its own length, which the displacement check calls implausible.
+  Material m;
+  m.youngsModulus = 10.0;
+  const BodyDef body = makeLatticeBody(kBar, 1.0, m);
   Solver s(body);
   s.setPinned(leftFace());
   PlausibilityMonitor monitor(s);
@@ -75,7 +71,7 @@ TEST(Plausibility, BarWithOneGoalPassPerStepSagsBeyondItsSize) {
 
 TEST(Plausibility, SoftBarWithALongStepAndStrongGravitySagsTooFar) {
   Material m;
-  m.stiffness = 0.05;
+  m.youngsModulus = 3e3;
   const BodyDef body = makeLatticeBody(kBar, 1.0, m);
   SolverOptions o;
   o.dt = 0.1;
@@ -88,21 +84,24 @@ TEST(Plausibility, SoftBarWithALongStepAndStrongGravitySagsTooFar) {
   EXPECT_GT(failure->value.value, failure->value.limit);
   EXPECT_EQ(failure->value.step, s.stepIndex());
   EXPECT_NE(failure->message.find(plausibilityCheckName(failure->value.check)), std::string::npos);
-  EXPECT_NE(failure->message.find("simulation.substeps"), std::string::npos) << failure->message;
+  EXPECT_NE(failure->message.find("simulation.iterations"), std::string::npos) << failure->message;
 }
 
 TEST(Plausibility, AMirroredBodyFailsTheInvertedShare) {
   const BodyDef body = makeLatticeBody(kBar, 1.0);
   SolverOptions o;
   o.gravity.setZero();
+  o.iterations = 1; // one fit per step: the mirrored one
   Solver s(body, o);
-  PlausibilityMonitor monitor(s);
+  PlausibilityLimits limits;
+  limits.displacement = 100.0; // the snap back out of the mirror image is large too; not the check here
+  PlausibilityMonitor monitor(s, limits);
   std::vector<Eigen::Vector3d> x = body.restPositions;
   for (auto& p : x) p.y() = kBar[1] - p.y(); // every cluster turned inside out, in place
   s.setState(x, std::vector<Eigen::Vector3d>(x.size(), Eigen::Vector3d::Zero()));
   const auto failure = runChecked(s, monitor, 1);
   ASSERT_TRUE(failure);
-  EXPECT_EQ(failure->value.check, PlausibilityCheck::InvertedShare);
+  EXPECT_EQ(failure->value.check, PlausibilityCheck::InvertedShare) << failure->message;
   EXPECT_GT(failure->value.value, 0.5);
 }
 
@@ -129,12 +128,12 @@ TEST(Plausibility, FreeFallIsNotADisplacement) {
   Solver s(body);
   PlausibilityMonitor monitor(s);
   EXPECT_FALSE(runChecked(s, monitor, 60)) << "fell " << body.restPositions[0].z() - s.positions()[0].z() << " mm";
-  EXPECT_LT(monitor.peaks()[0].value, 1e-6);
+  EXPECT_LT(monitor.peaks()[0].value, 1e-3);
 }
 
 TEST(Plausibility, ACheckAboveHalfItsLimitWarns) {
   Material m;
-  m.stiffness = 0.7;
+  m.youngsModulus = 1e4;
   const BodyDef body = makeLatticeBody(kBar, 1.0, m);
   Solver first(body, holding());
   first.setPinned(leftFace());

@@ -49,7 +49,7 @@ TEST(Solver, BodyAtRestWithoutGravityStaysPut) {
   Solver s(body, noGravity());
   for (int i = 0; i < 10; ++i) s.step();
   for (std::size_t p = 0; p < body.particleCount(); ++p)
-    EXPECT_LT((s.positions()[p] - body.restPositions[p]).norm(), 1e-12);
+    EXPECT_LT((s.positions()[p] - body.restPositions[p]).norm(), 1e-9); // round-off of the solve
   EXPECT_EQ(s.counters().nanCount, 0u);
   EXPECT_FALSE(s.counters().plasticStageRan);
 }
@@ -57,7 +57,7 @@ TEST(Solver, BodyAtRestWithoutGravityStaysPut) {
 TEST(Solver, RigidMotionIsPreserved) {
   const BodyDef body = makeLatticeBody(kBar, 1.0);
   Material m;
-  m.damping = 0.0;
+  m.viscosity = 0.0;
   Solver s(body, noGravity());
   s.setMaterial(0, m);
   const Eigen::Vector3d vel(30, -10, 5);
@@ -86,16 +86,16 @@ TEST(Solver, FreeFallFollowsGravity) {
 }
 
 TEST(Solver, SofterTissueSagsMore) {
-  auto sag = [](double stiffness) {
+  auto sag = [](double modulus) {
     Material m;
-    m.stiffness = stiffness;
+    m.youngsModulus = modulus;
     BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
     Solver s(sBody);
     s.setPinned(leftFace(kBar));
     for (int i = 0; i < 60; ++i) s.step();
     return tipSag(s, kBar);
   };
-  const double stiff = sag(1.0), soft = sag(0.01);
+  const double stiff = sag(1e6), soft = sag(1e4); // Pa
   EXPECT_GT(soft, stiff * 2.0);
   EXPECT_GT(stiff, 0.0);
 }
@@ -144,11 +144,20 @@ struct BadMaterial {
 TEST(Solver, MaterialsOutOfRangeAreInputErrorsNamingTheField) {
   std::vector<BadMaterial> cases;
   Material m;
-  m.stiffness = 0.0;
-  cases.push_back({"stiffness", m});
+  m.youngsModulus = 0.0;
+  cases.push_back({"youngsModulus", m});
   m = Material{};
-  m.stiffness = 1.5;
-  cases.push_back({"stiffness", m});
+  m.youngsModulus = 1e9;
+  cases.push_back({"youngsModulus", m});
+  m = Material{};
+  m.poissonRatio = 0.5;
+  cases.push_back({"poissonRatio", m});
+  m = Material{};
+  m.viscosity = -1.0;
+  cases.push_back({"viscosity", m});
+  m = Material{};
+  m.prestrain = Eigen::Vector3d(0.1, 0.6, 0.0);
+  cases.push_back({"prestrain", m});
   m = Material{};
   m.density = -1.0;
   cases.push_back({"density", m});
@@ -192,7 +201,7 @@ TEST(Solver, PlasticStageRunsOnlyWithPlasticTissue) {
   EXPECT_FALSE(elastic.counters().plasticStageRan);
   m.creep = 30.0; // 1/s
   m.yield = 0.01;
-  m.stiffness = 0.05;
+  m.youngsModulus = 3e3;
   BodyDef plasticBody = makeLatticeBody(kBar, 1.0, m);
   Solver plastic(plasticBody);
   plastic.setPinned(leftFace(kBar));
@@ -224,7 +233,7 @@ TEST(Solver, PlasticShapeStaysWhileElasticShapeReturns) {
     return e;
   };
   Material elastic;
-  elastic.stiffness = 0.2;
+  elastic.youngsModulus = 1e4;
   Material plastic = elastic;
   plastic.creep = 60.0; // 1/s: all of it in one step of 1/60 s
   plastic.yield = 0.0;
@@ -276,7 +285,7 @@ TEST(Solver, CreepIsARatePerSecondWhateverTheSubsteps) {
 
 TEST(Solver, PrestrainMakesACutGape) {
   Material m;
-  m.prestrain = 0.2;
+  m.prestrain = Eigen::Vector3d(0.2, 0.2, 0.0); // along the strip, not through it
   BodyDef body = makeLatticeBody({8, 2, 1}, 1.0, m);
   SolverOptions o = noGravity();
   Solver s(body, o);
@@ -340,7 +349,7 @@ TEST(Solver, ReclusteringReplacesIllConditionedClusters) {
   Material m;
   m.creep = 60.0; // 1/s
   m.yield = 0.0;
-  m.stiffness = 0.1;
+  m.youngsModulus = 3e3;
   m.maxPlastic = 1.5;
   m.reclusterCondition = 1.2;
   SolverOptions o;
@@ -389,7 +398,7 @@ TEST(Solver, ReclusterAtRestMovesNothing) {
     for (int i = 0; i < 10; ++i) s.step();
   }
   for (std::size_t p = 0; p < body.particleCount(); ++p)
-    EXPECT_LT((s.positions()[p] - body.restPositions[p]).norm(), 1e-9);
+    EXPECT_LT((s.positions()[p] - body.restPositions[p]).norm(), 1e-8); // round-off of the solve
 }
 
 TEST(Solver, SingleNaNParticleIsResetAndCounted) {
@@ -435,7 +444,7 @@ TEST(Solver, StrainReflectsStretch) {
 
 TEST(Solver, StrainOfARigidMotionIsZeroAndOfAUniformStretchIsAnalytic) {
   Material m;
-  m.prestrain = 0.2; // strain is measured against the body's rest shape, not the shrunk one
+  m.prestrain = Eigen::Vector3d::Constant(0.2); // strain is measured against the body's rest shape, not the shrunk one
   const BodyDef body = makeLatticeBody({6, 4, 3}, 1.0, m);
   Solver s(body, noGravity());
   s.setPinned({0});
@@ -462,13 +471,11 @@ TEST(Solver, PrestrainedPadHeldAtItsBordersReadsTheStrainOfItsSag) {
   // one ring of neighbours reads strains far above 1 where the pad barely moves; the strain
   // must stay at the scale of the displacement over the pad's size.
   Material m;
-  m.stiffness = 0.7;
-  m.prestrain = 0.2;
+  m.youngsModulus = 1e5;
+  m.prestrain = Eigen::Vector3d(0.2, 0.2, 0.0);
   const std::array<int, 3> cells{16, 12, 5};
   const BodyDef body = makeLatticeBody(cells, 1.0, m);
   SolverOptions o;
-  o.substeps = 8;
-  o.iterations = 1;
   o.clusters.radius = 4.0;
   Solver s(body, o);
   std::vector<std::uint32_t> pins;
@@ -495,7 +502,7 @@ std::uint64_t runHashed(int threads) {
   Material m;
   m.creep = 60.0; // 1/s
   m.yield = 0.02;
-  m.stiffness = 0.3;
+  m.youngsModulus = 1e4;
   m.reclusterCondition = 1.1;
   SolverOptions o;
   o.reclusterFadeSteps = 3;
@@ -528,7 +535,7 @@ TEST(Solver, StateHashSeesMotion) {
 
 TEST(RunDisplacements, MoreIterationsConvergeTowardsAFineReference) {
   Material m;
-  m.stiffness = 0.5;
+  m.youngsModulus = 1e4;
   const BodyDef body = makeLatticeBody(kBar, 1.0, m);
   SolverOptions fine;
   fine.substeps = 8;

@@ -75,16 +75,16 @@ double deformationBound(const Solver& s) {
 
 const std::array<int, 3> kBar{6, 2, 2};
 
-TEST(Stability, RigidLimitStiffnessOne) {
+TEST(Stability, RigidLimitModulus100MPa) {
   Material m;
-  m.stiffness = 1.0;
+  m.youngsModulus = 1e8; // the largest accepted: far stiffer than any soft tissue
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody);
   s.setPinned(face(kBar, 0));
-  runChecked(s, 60, 0.0, "stiffness 1");
-  // As rigid as the iterations allow: stiffer than a softer bar under the same settings.
+  runChecked(s, 60, 0.0, "E 100 MPa");
+  // Stiffer than a soft bar under the same settings, and the implicit step holds it.
   Material soft;
-  soft.stiffness = 0.2;
+  soft.youngsModulus = 1e4;
   BodyDef tBody = makeLatticeBody(kBar, 1.0, soft);
   Solver t(tBody);
   t.setPinned(face(kBar, 0));
@@ -92,15 +92,16 @@ TEST(Stability, RigidLimitStiffnessOne) {
   const auto tip = latticeParticleId(kBar, 6, 0, 0);
   EXPECT_LT(s.body().restPositions[tip].z() - s.positions()[tip].z(),
             t.body().restPositions[tip].z() - t.positions()[tip].z());
+  EXPECT_EQ(s.counters().speedLimitHits, 0u);
 }
 
-TEST(Stability, VerySoftStiffness1e4) {
+TEST(Stability, VerySoftModulus10Pa) {
   Material m;
-  m.stiffness = 1e-4;
+  m.youngsModulus = 10.0;
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody);
   s.setPinned(face(kBar, 0));
-  runChecked(s, 60, 0.0, "stiffness 1e-4");
+  runChecked(s, 60, 0.0, "E 10 Pa");
 }
 
 TEST(Stability, TinyTimeStep1e5) {
@@ -116,7 +117,7 @@ TEST(Stability, LargeTimeStepOneThirtieth) {
   SolverOptions o;
   o.dt = 1.0 / 30.0;
   Material m;
-  m.stiffness = 0.9;
+  m.youngsModulus = 1e6;
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody, o);
   s.setPinned(face(kBar, 0));
@@ -204,12 +205,14 @@ TEST(Stability, EveryClusterCutInTwoAtOnce) {
   s.setPinned(concat(face(cells, 0), face(cells, 4)));
   runChecked(s, 10, 0.0, "before the cut");
   const std::size_t before = s.clusterCount();
+  // The cut releases the elastic energy the sag stored; the motion may take up to that.
+  const double stored = s.counters().elasticEnergy;
   TopologyChange change;
   sBody = cutBodyAlongPlane(s.body(), {2.0, 0, 0}, {1, 0, 0}, &change);
   s.applyTopologyChange(change);
   EXPECT_EQ(s.lastTopologyStats().clustersTouched, before);
   EXPECT_EQ(s.lastTopologyStats().clustersSplit, before);
-  runChecked(s, 60, 0.0, "every cluster cut");
+  runChecked(s, 60, stored, "every cluster cut");
 }
 
 TEST(Stability, CutThroughTheWholeBodyUnderGravity) {
@@ -244,7 +247,7 @@ TEST(Stability, PerfectlyPlasticYieldZeroCreepOne) {
   Material m;
   m.yield = 0.0;
   m.creep = 60.0; // 1/s: all the strain flows in one step of 1/60 s
-  m.stiffness = 0.3;
+  m.youngsModulus = 1e4;
   BodyDef sBody = makeLatticeBody(kBar, 1.0, m);
   Solver s(sBody);
   s.setPinned(face(kBar, 0));
@@ -262,10 +265,10 @@ TEST(Stability, StiffnessChangeMidRun) {
   runChecked(s, 150, extra, "stiffness change", [&](int i) {
     Material m;
     if (i == 30) {
-      m.stiffness = 1e-3;
+      m.youngsModulus = 10.0;
       s.setMaterial(0, m);
     } else if (i == 60) {
-      m.stiffness = 1.0;
+      m.youngsModulus = 1e8;
       s.setMaterial(0, m);
       extra = deformationBound(s);
     }
@@ -280,14 +283,14 @@ TEST(Stability, StiffnessChangeMidRun) {
 namespace incise::engine {
 namespace {
 
-// A 30 x 30 x 10 mm block of 1 mm cells, stiffness 0.7, its bottom face pinned, under
-// gravity for 2 s at dt 1/60. Returns the largest displacement (mm); the inverted fits and
-// the fits done are written out.
-double pinnedBlockSag(int iterations, int substeps, double radius, std::size_t* outInverted,
-                      std::size_t* outFits) {
-  const std::array<int, 3> cells{30, 30, 10};
+// A 16 x 16 x 10 mm block of 1 mm cells, E = 10 kPa, its bottom face pinned, under gravity
+// for 2 s at dt 1/60. Returns the sag of the top face's centre (mm); the inverted fits are
+// written out.
+double pinnedBlockSag(int iterations, int substeps, double radius, double poisson, std::size_t* outInverted) {
+  const std::array<int, 3> cells{16, 16, 10};
   Material m;
-  m.stiffness = 0.7;
+  m.youngsModulus = 1e4;
+  m.poissonRatio = poisson;
   m.density = 1.1e-3;
   const BodyDef body = makeLatticeBody(cells, 1.0, m);
   SolverOptions o;
@@ -299,45 +302,34 @@ double pinnedBlockSag(int iterations, int substeps, double radius, std::size_t* 
   for (int j = 0; j <= cells[1]; ++j)
     for (int i = 0; i <= cells[0]; ++i) bottom.push_back(latticeParticleId(cells, i, j, 0));
   s.setPinned(bottom);
-  const int steps = 120;
-  for (int i = 0; i < steps; ++i) s.step();
-  double maxDisplacement = 0.0;
-  for (std::size_t p = 0; p < body.particleCount(); ++p)
-    maxDisplacement = std::max(maxDisplacement, (s.positions()[p] - body.restPositions[p]).norm());
+  for (int i = 0; i < 120; ++i) s.step();
   *outInverted = s.counters().invertedClusters;
-  *outFits = s.clusterCount() * static_cast<std::size_t>(iterations * substeps * steps);
-  return maxDisplacement;
+  const std::uint32_t top = latticeParticleId(cells, 8, 8, 10);
+  return body.restPositions[top].z() - s.positions()[top].z();
 }
 
-// The settings of the default scenario (assets/scenarios/default.yaml). A stiff block resting
-// on a pinned bottom barely moves: an elastic block of height H = 10 mm and Young's modulus E
-// sags rho g H^2 / (2 E) under its own weight, 0.05 mm for E = 10 kPa (soft tissue is
-// 10..100 kPa). Shape matching is softer than that, but at stiffness 0.7 its sag must stay a
-// small part of a cell: 0.5 mm. The old default (4 iterations, 1 substep, 4 mm clusters) sank
-// 26 mm here with a third of its fits inverted.
-TEST(Stability, PinnedBlockUnderGravityHoldsItsShape) {
-  std::size_t inverted = 0, fits = 0;
-  const double sag = pinnedBlockSag(1, 8, 12.0, &inverted, &fits);
-  std::cout << "[pinned block, 8 substeps x 1 iteration, 12 mm clusters] max displacement "
-            << sag << " mm, inverted fits " << inverted << " of " << fits << "\n";
-  EXPECT_LT(sag, 0.5);
-  // Nothing here is compressed past a cell, so no fit may come out inverted.
+// A block resting on a pinned bottom sags like a column under its own weight: with Poisson
+// ratio 0 (no lateral coupling to the pinned face) the top sinks rho g H^2 / (2 E), 0.054 mm
+// for H = 10 mm, E = 10 kPa, rho = 1100 kg/m^3.
+TEST(Stability, PinnedBlockSagsAsAColumnUnderItsOwnWeight) {
+  std::size_t inverted = 0;
+  const double sag = pinnedBlockSag(3, 1, 2.0, 0.0, &inverted);
+  const double expected = 1.1e-3 * 9810.0 * 100.0 / (2.0 * 1e4);
+  std::cout << "[pinned block, E 10 kPa] top sag " << sag << " mm, column " << expected << " mm, inverted fits "
+            << inverted << "\n";
+  EXPECT_NEAR(sag, expected, 0.25 * expected); // measured 19 % over at 2 mm clusters
   EXPECT_EQ(inverted, 0u);
 }
 
-// Why substeps beat iterations: a pass moves a particle towards goals that follow the pins
-// only a fraction of the way, so a smooth sag needs many passes to undo, while gravity's
-// pull per substep, g h^2, falls with the square of the substep length. At the same cost
-// (4 passes per step), 4 substeps of 1 iteration sag far less than 1 substep of 4.
-TEST(Stability, SubstepsHoldAPinnedBlockBetterThanIterationsAtTheSameCost) {
-  std::size_t inv4 = 0, fits4 = 0, invSub = 0, fitsSub = 0;
-  const double iterated = pinnedBlockSag(4, 1, 4.0, &inv4, &fits4);
-  const double substepped = pinnedBlockSag(1, 4, 4.0, &invSub, &fitsSub);
-  std::cout << "[pinned block, 4 mm clusters] 4 iterations: " << iterated << " mm (" << inv4
-            << " inverted of " << fits4 << "); 4 substeps: " << substepped << " mm (" << invSub
-            << " inverted of " << fitsSub << ")\n";
-  EXPECT_LT(substepped, 0.5 * iterated);
-  EXPECT_LE(invSub, inv4);
+// The equilibrium is the energy's, not the discretisation's: substeps and iterations change
+// how fast it is reached, not where.
+TEST(Stability, EquilibriumDoesNotDependOnSubstepsOrIterations) {
+  std::size_t inv = 0;
+  const double base = pinnedBlockSag(3, 1, 4.0, 0.45, &inv);
+  const double more = pinnedBlockSag(6, 4, 4.0, 0.45, &inv);
+  std::cout << "[pinned block, nu 0.45] sag 3 iterations x 1 substep " << base << " mm, 6 x 4 " << more << " mm\n";
+  EXPECT_NEAR(base, more, 0.03 * more);
+  EXPECT_GT(base, 0.0);
 }
 
 } // namespace

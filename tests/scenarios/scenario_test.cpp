@@ -23,7 +23,7 @@ volume:
 tissues:
   - name: core
     range: [900, 1000]
-    material: {stiffness: 0.9}
+    material: {youngs_modulus_kpa: 50}
   - name: ball
     iso: 500
 simulation:
@@ -81,7 +81,7 @@ TEST(Scenario, BaseParses) {
   EXPECT_EQ(s.outerTissue, 1u);
   EXPECT_FLOAT_EQ(s.surfaceIso(), 500.0f);
   EXPECT_TRUE(s.tissues[1].isIso);
-  EXPECT_DOUBLE_EQ(s.tissues[0].material.stiffness, 0.9);
+  EXPECT_DOUBLE_EQ(s.tissues[0].material.youngsModulus, 50e3);
   EXPECT_DOUBLE_EQ(s.tissues[1].material.density, 1.05e-3);
   EXPECT_EQ(s.tissues[0].material.name, "core");
   EXPECT_EQ(s.simulation.steps, 100);
@@ -143,7 +143,7 @@ TEST(Scenario, DefaultScenarioMatchesItsPlan) {
     if (t.name == "vessel")
       vesselNoGo = t.noGo && t.minValue <= 300 && t.maxValue >= 300;
   EXPECT_TRUE(vesselNoGo);
-  EXPECT_GT(s.tissues[s.outerTissue].material.prestrain, 0.0);
+  EXPECT_GT(s.tissues[s.outerTissue].material.prestrain.maxCoeff(), 0.0);
   EXPECT_EQ(s.simulation.physics->pins.size(), 5u);
   // Halfway through the cut the blade tip is at the centre, 4 mm deep; it moves at 10 mm/s.
   const Trajectory& tr = s.instruments[0].trajectory;
@@ -191,9 +191,9 @@ TEST(Scenario, UnknownKeyWithoutNearMatchListsKnownKeys) {
 }
 
 TEST(Scenario, OutOfRangeNamesPathExpectationAndValue) {
-  const auto errors = errorsOf(withLine(7, "    material: {stiffness: 1.5}"));
+  const auto errors = errorsOf(withLine(7, "    material: {poisson_ratio: 0.7}"));
   ASSERT_EQ(errors.size(), 1u);
-  EXPECT_EQ(errors[0], "pad.yaml:7:27: tissues[0].material.stiffness must be in (0, 1], got 1.5");
+  EXPECT_EQ(errors[0], "pad.yaml:7:31: tissues[0].material.poisson_ratio must be in [0, 0.49], got 0.7");
   EXPECT_EQ(errorsOf(withLine(11, "  dt: 0.5"))[0], "pad.yaml:11:7: simulation.dt must be in [1e-06, 0.1], got 0.5");
   EXPECT_EQ(errorsOf(withLine(21, "  depth_mm: 0"))[0], "pad.yaml:21:13: target.depth_mm must be > 0, got 0");
 }
@@ -204,7 +204,9 @@ TEST(Scenario, WrongTypeSaysWhatWasExpected) {
   EXPECT_EQ(errorsOf(withLine(12, "  steps: 2.5"))[0],
             "pad.yaml:12:10: simulation.steps: expected a whole number, got '2.5'");
   EXPECT_EQ(errorsOf(withLine(7, "    material: 0.9"))[0],
-            "pad.yaml:7:15: tissues[0].material: expected a map, got '0.9'");
+            "pad.yaml:7:15: tissues[0].material must be one of soft, skin, fat, muscle, vessel, got '0.9'");
+  EXPECT_EQ(errorsOf(withLine(7, "    material: [1, 2]"))[0],
+            "pad.yaml:7:15: tissues[0].material: expected a map, got a list");
   EXPECT_EQ(errorsOf(withLine(9, "    iso: {a: 1}"))[0], "pad.yaml:9:10: tissues[1].iso: expected a number, got a map");
   EXPECT_EQ(errorsOf(withLine(9, "    iso:"))[0], "pad.yaml:9:5: tissues[1].iso: expected a number, got nothing");
   EXPECT_EQ(errorsOf(withLine(20, "  path: [[0, 0, 20], [5, 0]]"))[0],
@@ -223,11 +225,11 @@ TEST(Scenario, MalformedYamlGivesItsPosition) {
 
 TEST(Scenario, AllErrorsAreReportedTogether) {
   std::string yaml = withLine(11, "  dt: 0.5");
-  yaml = std::string(yaml).replace(yaml.find("stiffness: 0.9"), 14, "stiffness: 0.0");
+  yaml = std::string(yaml).replace(yaml.find("youngs_modulus_kpa: 50"), 22, "youngs_modulus_kpa: 0");
   yaml += "cut: {mode: splt}\n";
   const auto errors = errorsOf(yaml);
   ASSERT_EQ(errors.size(), 3u);
-  EXPECT_EQ(errors[0], "pad.yaml:7:27: tissues[0].material.stiffness must be in (0, 1], got 0.0");
+  EXPECT_EQ(errors[0], "pad.yaml:7:36: tissues[0].material.youngs_modulus_kpa must be in (0, 100000], got 0");
   EXPECT_EQ(errors[1], "pad.yaml:11:7: simulation.dt must be in [1e-06, 0.1], got 0.5");
   EXPECT_EQ(errors[2], "pad.yaml:22:13: cut.mode must be one of split, snap, got 'splt'; did you mean split?");
 }
@@ -283,7 +285,7 @@ TEST(Scenario, OuterSurfaceRule) {
   EXPECT_EQ(errorsOf(withLine(6, "    iso: 900"))[0],
             "pad.yaml:9:10: tissues[1].iso: only one tissue may use iso (tissues[0] does); give this one a range");
   // An iso tissue listed first swallows the ranges after it (first listed wins): a warning.
-  const std::string block = "  - name: core\n    range: [900, 1000]\n    material: {stiffness: 0.9}\n"
+  const std::string block = "  - name: core\n    range: [900, 1000]\n    material: {youngs_modulus_kpa: 50}\n"
                             "  - name: ball\n    iso: 500\n";
   std::string swapped = kBase;
   swapped.replace(swapped.find(block), block.size(),
@@ -341,11 +343,32 @@ TEST(Scenario, PlasticityQuery) {
   EXPECT_NE(trigger[0].find("recluster_condition"), std::string::npos) << trigger[0];
 }
 
-TEST(Scenario, EdgeStiffnessIsRefusedNamingStiffness) {
-  const auto errors = errorsOf(withLine(7, "    material: {edge_stiffness: 2}"));
-  ASSERT_EQ(errors.size(), 1u);
-  EXPECT_NE(errors[0].find("edge_stiffness is not supported"), std::string::npos) << errors[0];
-  EXPECT_NE(errors[0].find("material.stiffness"), std::string::npos) << errors[0];
+TEST(Scenario, OldMaterialKeysAreRefusedNamingThePhysicalOnes) {
+  const std::pair<const char*, const char*> cases[] = {{"edge_stiffness: 2", "youngs_modulus_kpa"},
+                                                        {"stiffness: 0.5", "youngs_modulus_kpa"},
+                                                        {"damping: 0.1", "viscosity_pa_s"},
+                                                        {"density: 1.1e-3", "density_kg_m3"}};
+  for (const auto& [line, instead] : cases) {
+    const auto errors = errorsOf(withLine(7, std::string("    material: {") + line + "}"));
+    ASSERT_EQ(errors.size(), 1u) << line;
+    EXPECT_NE(errors[0].find("is no longer a material key"), std::string::npos) << errors[0];
+    EXPECT_NE(errors[0].find(instead), std::string::npos) << errors[0];
+  }
+}
+
+TEST(Scenario, MaterialsInPhysicalUnitsAndPresets) {
+  const Scenario s = parse(withLine(7, "    material: {preset: fat, density_kg_m3: 950, viscosity_pa_s: 3, "
+                                       "prestrain: [0.1, 0.2, 0]}"));
+  const incise::engine::Material& m = s.tissues[0].material;
+  EXPECT_DOUBLE_EQ(m.youngsModulus, 3e3); // the fat preset's 3 kPa, in Pa
+  EXPECT_DOUBLE_EQ(m.density, 950e-6);    // kg/m^3 to g/mm^3
+  EXPECT_DOUBLE_EQ(m.viscosity, 3.0);
+  EXPECT_EQ(m.prestrain, Eigen::Vector3d(0.1, 0.2, 0.0));
+  EXPECT_EQ(m.name, "core");
+  const Scenario named = parse(withLine(7, "    material: skin"));
+  EXPECT_DOUBLE_EQ(named.tissues[0].material.youngsModulus, 100e3);
+  EXPECT_NE(errorsOf(withLine(7, "    material: {preset: bone}"))[0].find("must be one of soft, skin"),
+            std::string::npos);
 }
 
 TEST(Scenario, RenderAndReport) {
@@ -384,12 +407,12 @@ TEST(Scenario, Warnings) {
 }
 
 TEST(Scenario, Overrides) {
-  const Scenario s = parse(kBase, {"simulation.dt=0.02", "cut.mode=snap", "tissues[0].material.stiffness=0.8",
+  const Scenario s = parse(kBase, {"simulation.dt=0.02", "cut.mode=snap", "tissues[0].material.youngs_modulus_kpa=80",
                                    "simulation.gravity=[0, 0, 0]", "render.width=320"});
   EXPECT_DOUBLE_EQ(s.simulation.dt, 0.02);
   EXPECT_EQ(s.simulation.steps, 50);
   EXPECT_EQ(s.cut.mode, CutDef::Mode::Snap);
-  EXPECT_DOUBLE_EQ(s.tissues[0].material.stiffness, 0.8);
+  EXPECT_DOUBLE_EQ(s.tissues[0].material.youngsModulus, 80e3);
   EXPECT_EQ(s.simulation.gravity, Eigen::Vector3d::Zero());
   ASSERT_TRUE(s.hasRender());
   EXPECT_EQ(s.render->width, 320);
@@ -404,15 +427,16 @@ TEST(Scenario, Overrides) {
 }
 
 TEST(Scenario, OverrideErrorsNameTheOverride) {
-  EXPECT_EQ(errorsOf(kBase, {"tissues[0].material.stiffness=1.5"})[0],
-            "--set tissues[0].material.stiffness=1.5: tissues[0].material.stiffness must be in (0, 1], got 1.5");
+  EXPECT_EQ(errorsOf(kBase, {"tissues[0].material.poisson_ratio=0.7"})[0],
+            "--set tissues[0].material.poisson_ratio=0.7: tissues[0].material.poisson_ratio must be in [0, 0.49], "
+            "got 0.7");
   EXPECT_EQ(errorsOf(kBase, {"simulation.spcing_mm=2"})[0],
             "--set simulation.spcing_mm=2: simulation.spcing_mm is not a known key; did you mean spacing_mm?");
   EXPECT_EQ(errorsOf(kBase, {"tissues[5].iso=3"})[0],
             "--set tissues[5].iso=3: index 5 is out of range; the list has 2 items");
   EXPECT_EQ(errorsOf(kBase, {"simulation.dt"})[0],
             "--set simulation.dt: expected KEY=VALUE with KEY a dotted path such as simulation.dt or "
-            "tissues[0].material.stiffness");
+            "tissues[0].material.youngs_modulus_kpa");
   EXPECT_EQ(errorsOf(kBase, {"name.x=1"})[0], "--set name.x=1: name is not a map (it is 'base')");
   EXPECT_EQ(errorsOf(kBase, {"simulation.dt=[1"})[0].rfind("--set simulation.dt=[1: the value is not valid YAML", 0),
             0u);

@@ -1,34 +1,49 @@
-// Elastoplastic solver: clustered shape matching with plasticity (Jones 2016), reclustering
-// (Falkenstein 2017) and strain from the cluster fits, over the flat BodyDef arrays.
+// Elastoplastic solver: clustered shape matching as the local step of projective dynamics
+// (implicit Euler), with plasticity (Jones 2016), reclustering (Falkenstein 2017) and strain
+// from the cluster fits, over the flat BodyDef arrays. Materials are physical (Young's
+// modulus, Poisson ratio, density, Kelvin-Voigt viscosity), so the answer converges to the
+// continuum one as dt, cells and clusters are refined, and does not depend on the iterations
+// once they converge.
+//
+// The energy of cluster c is E_c = (k_mu / 2) sum W |x - x_c - R Fp q|^2
+//                                 + (k_lambda / 2) sum W |x - x_c - P Fp q|^2
+// over its members, W = (partition weight) (mass), x_c the W-weighted centre, q the rest
+// offset (prestrained), R and P the nearest rotation and nearest volume-preserving map to the
+// elastic part Fe = F Fp^-1 of the cluster's affine fit F = A_pq A_qq^-1. With A_qq's mean
+// eigenvalue a and the cluster's share V of the volume, k_mu = 2 mu V / a and
+// k_lambda = 3 lambda V / a make E_c the linear elastic energy mu |E|^2 + lambda (tr E)^2 / 2
+// times V under a uniform small strain E (mu, lambda the Lame parameters).
 //
 // One substep of length h = dt / substeps:
-//   v += h g (gravity), x* = x + h v                      (free flight)
+//   y = x + h v + h^2 g, x = y                             (inertial target and first guess)
 //   repeat `iterations` times:
-//     per cluster c:  F = A_pq A_qq^-1, Fe = F Fp^-1, R = polar(Fe) (reflection fixed),
-//                     goal g_ic = R Fp q_ic + x_c
-//     per particle:   x* += sum_c w_ic alpha_c (g_ic - x*)
-//   v = (x* - x) / h, x = x*                              (so v gained alpha (g - x)/h + h g)
+//     local:  fit every cluster at x, its goals fixed
+//     global: cgIterations of Jacobi-preconditioned conjugate gradients on
+//             (M / h^2 + K) x = M y / h^2 + (goal pulls), K = sum_c k_c L_c^T W_c L_c
+//   v = (x - x_old) / h
 //   plasticity per cluster (only when some tissue is plastic): Material::creep is a rate in
 //   1/s, so the substep flows creep * h of the strain beyond the yield
-// once per step, after the last substep:
-//   damping: v += d (v_rigid - v), v_rigid the cluster's rigid (linear + angular) velocity
-// A cluster whose cond(Fp) exceeds its tissue's Material::reclusterCondition is replaced.
-// Pinned particles follow their targets (linearly over the substeps) and take no goal; in
-// the fits they weigh pinnedMassScale times their mass, so the clusters holding them follow.
-// Clusters are single-tissue; alpha, damping and plasticity come from that tissue. Partition
-// weights are uniform (1 / number of the particle's clusters), scaled by each cluster's fade
-// while a reclustering fades one cluster out and its replacement in.
+// once per step, after the last substep: viscosity damps each cluster's non-rigid velocity
+// (rate k_mu eta / mu, applied implicitly). A cluster whose cond(Fp) exceeds its tissue's
+// Material::reclusterCondition is replaced.
+// Pinned particles follow their targets (linearly over the substeps): boundary conditions of
+// the energy. Clusters are single-tissue. Partition weights are uniform (1 / number of the
+// particle's clusters), scaled by each cluster's fade while a reclustering fades one cluster
+// out and its replacement in.
 //
 // Determinism: every parallel loop writes only its own cluster's or particle's data and sums
 // in a fixed order (per-particle sums in cluster order, reductions in fixed blocks), so the
 // state is bit-identical for any thread count.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -63,11 +78,14 @@ struct StabilityCounters {
   std::size_t reclusterings = 0;      ///< clusters replaced by reclustering
   double maxSpeed = 0.0;              ///< largest particle speed seen at the end of a step, mm/s
   double kineticEnergy = 0.0;         ///< at the end of the last step, g mm^2/s^2 (1e-9 J)
-  /// Shape-matching energy at the end of the last step, g mm^2/s^2: the sum over unpinned
-  /// particles and their clusters of w alpha m |g - x|^2 / (2 h^2) (w the partition weight,
-  /// alpha the stiffness, g the goal of the step's last fit, h the substep length): the
-  /// energy of the springs alpha m / h^2 that one goal projection per substep amounts to.
+  /// Elastic energy at the end of the last step, g mm^2/s^2 (1e-9 J): the sum of the
+  /// clusters' energies E_c against the step's last fit.
   double elasticEnergy = 0.0;
+  /// How far the last step's iterations left the implicit step from converged: the force
+  /// imbalance after the last iteration relative to before the first (the worst substep;
+  /// preconditioned norm). 0 is converged, 1 no progress.
+  double residual = 0.0;
+  double maxResidual = 0.0;           ///< the largest residual of any step so far
   double energyDrift = 0.0;           ///< (kinetic + gravitational + elastic) now minus at construction, g mm^2/s^2; pins and cuts do work
   bool plasticStageRan = false;       ///< whether the last step ran the plasticity stage
 };
@@ -76,7 +94,9 @@ struct StabilityCounters {
 struct SolverOptions {
   double dt = 1.0 / 60.0;                            ///< step length, s (> 0)
   int substeps = 1;                                  ///< substeps per step (>= 1)
-  int iterations = 2;                                ///< shape-matching passes per substep (>= 1)
+  int iterations = 3;                                ///< local-global iterations per substep (>= 1)
+  int cgIterations = 4;                              ///< conjugate-gradient iterations per global step (>= 1)
+  double tolerance = 0.0;                            ///< relative residual that ends a global step early, [0, 1); 0: all cgIterations
   Eigen::Vector3d gravity{0.0, 0.0, -9810.0};        ///< mm/s^2
   ClusterOptions clusters;                           ///< cluster seeding
   MlsOptions mls;                                    ///< MLS strain settings
@@ -84,8 +104,6 @@ struct SolverOptions {
   double speedLimit = 0.0;                           ///< mm/s; 0: the larger of the body's bounding-box diagonal per substep and 2e4 mm/s
   double nanRerunFraction = 0.01;                    ///< more NaN particles than this fraction (or than 16) re-runs the step with half dt
   int reclusterFadeSteps = 30;                       ///< steps over which the old cluster fades out and the new one in (>= 1)
-  double dampingReferenceDt = 1.0 / 60.0;            ///< s: Material::damping is the fraction of non-rigid velocity removed per this time
-  double pinnedMassScale = 1e3;                      ///< weight of a pinned particle in cluster fits, times its mass (>= 1): pins act as heavy
   /// How applyTopologyChange updates the cell graph, MLS rows and memberships: only what the
   /// change touched (true), or rebuilt over the whole body (false; the reference the
   /// incremental update is tested against). Both give the same clusters and state.
@@ -108,6 +126,7 @@ public:
   Solver(const BodyDef& body, const SolverOptions& options = SolverOptions{});
   /// A temporary body would dangle: keep the body in a variable that outlives the solver.
   Solver(const BodyDef&& body, const SolverOptions& options = SolverOptions{}) = delete;
+  ~Solver();
   Solver(const Solver&) = delete;
   Solver& operator=(const Solver&) = delete;
 
@@ -181,6 +200,10 @@ public:
   /// rest shape the identity); the MLS gradient for particles in no cluster.
   std::vector<Eigen::Matrix3d> deformationGradients() const;
   const StabilityCounters& counters() const { return counters_; }
+  /// The elastic force the body exerts on each pinned particle (pinnedParticles() order) at
+  /// the current positions, with the last fit's goals: g mm/s^2 (1e-6 N). The pins' reaction
+  /// on the body is its negative; a pinned face's sum is what a load cell on it would read.
+  std::vector<Eigen::Vector3d> pinForces() const;
   const TopologyStats& lastTopologyStats() const { return topoStats_; }
   /// Warnings collected so far (pins that pin nothing, clusters dropped at construction...).
   const std::vector<std::string>& warnings() const { return warnings_; }
@@ -193,9 +216,9 @@ public:
   const Eigen::Matrix3d& clusterPlastic(std::size_t c) const { return clusters_[c].Fp; }
   /// Total particle-cluster memberships (the work per solver pass).
   std::size_t membershipCount() const;
-  /// Passes over the memberships per step: per substep, a fit and a goal pass per iteration,
-  /// plus a cluster and a particle pass for damping once per step:
-  /// substeps * 2 * iterations + 2.
+  /// Passes over the memberships per step: per substep and iteration, a fit and a residual
+  /// pass and two per conjugate-gradient iteration, plus a cluster and a particle pass for
+  /// damping once per step: substeps * iterations * (2 + 2 cgIterations) + 2.
   std::size_t passesPerStep() const;
   /// The cluster radius in use, mm.
   double clusterRadius() const { return radius_; }
@@ -218,8 +241,14 @@ private:
     std::uint8_t tissue = 0;
     double mass = 0.0;
     Eigen::Vector3d restCentre = Eigen::Vector3d::Zero();
-    Eigen::Vector3d sumMq = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d aqqInv = Eigen::Matrix3d::Identity();
+    std::vector<double> wm;                // W per member: partition weight times fit mass
+    double massW = 0.0;                    // sum of W
+    Eigen::Vector3d qBar = Eigen::Vector3d::Zero(); // W-weighted mean of q
+    double kNon = 0.0;                     // stiffness of the non-affine motion per unit W, 1/s^2
+    double kAff = 0.0;                     // 2 V (mu + 1.5 lambda), g mm^2/s^2
+    double volShare = 0.0;                 // 1.5 lambda / (mu + 1.5 lambda): P's share of the goal map
+    double volume = 0.0;                   // the cluster's share of the body's volume, mm^3
+    Eigen::Matrix3d aqqInv = Eigen::Matrix3d::Identity(); // of sum W (q - qBar)(q - qBar)^T
     Eigen::Matrix3d Fp = Eigen::Matrix3d::Identity();
     Eigen::Matrix3d FpInv = Eigen::Matrix3d::Identity();
     double hardening = 0.0;
@@ -227,7 +256,8 @@ private:
     double fade = 1.0;      // weight factor while reclustering
     bool degenerate = false;
     // results of the last pass
-    Eigen::Matrix3d T = Eigen::Matrix3d::Identity(); // R Fp
+    Eigen::Matrix3d T = Eigen::Matrix3d::Identity(); // the goal map: (k_mu R + k_lambda P) Fp / k
+    Eigen::Matrix3d rotFp = Eigen::Matrix3d::Identity(), volFp = Eigen::Matrix3d::Identity();
     Eigen::Vector3d xc = Eigen::Vector3d::Zero();
     Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
     Eigen::Vector3d sigma = Eigen::Vector3d::Ones(); // singular values of Fe, sign-fixed
@@ -240,9 +270,12 @@ private:
   // Compact per-cluster results read by the particle passes (kept apart from Cluster so the
   // gathers touch a small, cache-resident array).
   struct Pose {
-    Eigen::Matrix3d T = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d xc = Eigen::Vector3d::Zero();
-    double alpha = 0.0; // stiffness, 0 when the fit failed
+    Eigen::Matrix3d F = Eigen::Matrix3d::Identity();    // the affine fit
+    Eigen::Matrix3d B = Eigen::Matrix3d::Zero();        // (F - T) A_qq^-1
+    Eigen::Matrix3d aInv = Eigen::Matrix3d::Identity(); // A_qq^-1
+    Eigen::Vector3d xc = Eigen::Vector3d::Zero(), qBar = Eigen::Vector3d::Zero();
+    double kNon = 0.0, kAff = 0.0; // the cluster's; 0 when the fit failed
+    double invMassW = 0.0;         // 1 / sum of W
     Eigen::Vector3d vc = Eigen::Vector3d::Zero(), omega = Eigen::Vector3d::Zero();
     Eigen::Vector3d dampCentre = Eigen::Vector3d::Zero();
     double damp = 0.0;  // damping fraction this substep, 0 when not available
@@ -255,6 +288,12 @@ private:
   void finishCluster(Cluster& c, const RestLookup& restOf, std::size_t* outClamps = nullptr);
   // The part of finishCluster that depends on fit masses (same members, same rest shape).
   void refreshClusterMasses(Cluster& c, std::size_t* outClamps);
+  /// Mass, centre, A_qq and stiffness of @p c from its member weights c.wm; returns the
+  /// eigenvalues clamped in A_qq's pseudo-inverse.
+  int refreshClusterWeights(Cluster& c) const;
+  /// Brings every cluster's member weights up to date with the memberships when they changed.
+  void refreshWeightsIfStale();
+  double fitMassOf(double mass) const { return std::max(mass, massFloor_); }
   // Merges each degenerate candidate into a neighbour (or drops it) and flags it in
   // outRemoved; compactClusters then removes the flagged ones. ownerOf(p): the lowest-index
   // non-degenerate cluster holding p (null: scan every cluster).
@@ -278,7 +317,18 @@ private:
   /// positions, with its mass centre x_c in @p outCentre.
   Eigen::Matrix3d currentApq(const Cluster& c, Eigen::Vector3d& outCentre) const;
   void fitClusters();
-  void applyGoals();
+  /// Residual of the global step at the current x into res_, its diagonal into diag_.
+  void residual(double h);
+  /// out = A u for the free particles (0 on pinned ones).
+  void applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eigen::Vector3d>& out, double h);
+  /// One global step; returns the preconditioned squared residual before and after.
+  std::pair<double, double> solveGlobal(double h);
+  struct Coarse;
+  /// The coarse level of the global step's preconditioner, for substep length @p h.
+  void buildCoarse(double h);
+  /// pre_ = preconditioned res_ (zero on pinned particles); returns res_ . pre_.
+  double precondition();
+  double dot(const std::vector<Eigen::Vector3d>& a, const std::vector<Eigen::Vector3d>& b) const;
   void damp(double h);
   /// Plastic flow of every plastic cluster over a substep of length @p h (s).
   void plasticity(double h);
@@ -335,7 +385,16 @@ private:
 
   std::vector<Eigen::Vector3d> x_, v_, xPrev_, lastGood_;
   std::vector<Eigen::Vector3d> savedX_, savedV_; // state at the start of the step, for a re-run
-  std::vector<double> fitMass_; // mass in the fits: pinned particles weigh more
+  std::vector<double> fitMass_; // mass in the fits: the mass, at least massFloor_
+  double massFloor_ = 0.0;       // a sliver's massless particle still follows its clusters
+  // global-step buffers: inertial target, residual, search direction, A times it, the
+  // preconditioned residual, the diagonal and the clusters' weighted means
+  std::vector<Eigen::Vector3d> y_, res_, dir_, adir_, pre_, clusterMean_;
+  std::vector<Eigen::Matrix3d> clusterF_;
+  std::vector<double> diag_;
+  bool weightsStale_ = true;
+  bool coarseStale_ = true;
+  std::unique_ptr<Coarse> coarse_;
   std::vector<std::uint8_t> pinnedFlag_;
   std::vector<std::uint32_t> pinned_;
   std::vector<Eigen::Vector3d> pinStart_, pinTarget_;

@@ -85,7 +85,8 @@ struct SimulationDef {
   int steps = 120;               ///< number of steps (from `steps`, or round(duration / dt))
   double duration = 2.0;         ///< s, steps * dt
   int substeps = 1;              ///< solver substeps per step (>= 1)
-  int iterations = 4;            ///< shape-matching iterations per substep (>= 1)
+  int iterations = 3;            ///< local-global iterations per substep (>= 1)
+  int cgIterations = 4;          ///< conjugate-gradient iterations per global step (>= 1)
   Eigen::Vector3d gravity{0, 0, -9810}; ///< mm/s^2
   int threads = 0;               ///< worker threads; 0 = all cores (results do not depend on it)
   std::optional<PhysicsDef> physics; ///< unset: no solver stage (rigid tissue)
@@ -206,7 +207,7 @@ struct Scenario {
 /// Parse options.
 struct ParseOptions {
   /// "KEY=VALUE" edits applied to the YAML tree before validation, in order. KEY is a dotted
-  /// path with list indices ("simulation.dt", "tissues[0].material.stiffness"); VALUE is YAML
+  /// path with list indices ("simulation.dt", "tissues[0].material.youngs_modulus_kpa"); VALUE is YAML
   /// ("0.01", "snap", "[0, 0, -9810]"). Missing maps on the path are created; an index equal
   /// to a list's size appends. Errors name the override ("--set KEY=VALUE: ...").
   std::vector<std::string> overrides;
