@@ -46,6 +46,65 @@ double segmentTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const
   return (t >= 0 && t <= 1) ? t : -1;
 }
 
+/// The runs of zeros (cut points) in the cyclic sequence of sides @p seq that lie between a
+/// '+' and a '-' entry, as first and last positions. False when a '+' and a '-' entry are
+/// neighbours (an edge crossing the cut without a point on it).
+bool separatingRuns(const std::vector<int>& seq, std::vector<std::pair<std::size_t, std::size_t>>& runs) {
+  runs.clear();
+  const std::size_t n = seq.size();
+  std::size_t start = n;
+  for (std::size_t k = 0; k < n && start == n; ++k)
+    if (seq[k] != 0)
+      start = k;
+  if (start == n)
+    return true;
+  int last = seq[start];
+  std::size_t runFirst = n;
+  for (std::size_t step = 1; step <= n; ++step) {
+    const std::size_t k = (start + step) % n;
+    if (seq[k] == 0) {
+      if (runFirst == n)
+        runFirst = k;
+      continue;
+    }
+    if (seq[k] != last) {
+      if (runFirst == n)
+        return false;
+      runs.push_back({runFirst, (k + n - 1) % n});
+    }
+    runFirst = n;
+    last = seq[k];
+  }
+  return true;
+}
+
+/// The two cut points of a face that split it into a '+' and a '-' part: one in each of the
+/// two runs of cut points between its '+' and '-' vertices (cyclic sides @p seq; @p across[k]
+/// is the side of the face across the edge from position k to k + 1). Where a run holds
+/// several cut points its edges lie on the cut, and each must go to the part on the side
+/// opposite to the face across it (the cut leaves the cell's surface there), so the point is
+/// where those faces change side. False when there are not two such runs, or a run's edges
+/// do not say where (a face across on the cut or on both sides, or sides out of order).
+bool pickCutPoints(const std::vector<int>& seq, const std::vector<int>& across, std::array<std::size_t, 2>& at) {
+  std::vector<std::pair<std::size_t, std::size_t>> runs;
+  if (!separatingRuns(seq, runs) || runs.size() != 2)
+    return false;
+  const std::size_t n = seq.size();
+  for (std::size_t r = 0; r < 2; ++r) {
+    const auto [first, last] = runs[r];
+    const std::size_t len = (last + n - first) % n + 1;
+    const int before = seq[(first + n - 1) % n];
+    std::size_t pick = 0;
+    while (pick + 1 < len && across[(first + pick) % n] == -before)
+      ++pick;
+    for (std::size_t e = pick; e + 1 < len; ++e)
+      if (across[(first + e) % n] != before)
+        return false;
+    at[r] = (first + pick) % n;
+  }
+  return true;
+}
+
 } // namespace
 
 struct Cutter::Impl {
@@ -855,9 +914,12 @@ struct Cutter::Impl {
       particleDistance(b, reached, db);
       if ((da > 0) == (db > 0) || !(std::abs(da - db) > 0))
         continue;
-      // Only a small move: the new place must stay as close to the front as to the sheet.
-      const double t = std::clamp(da / (da - db), settings.minEdgeFraction, 1.0 - settings.minEdgeFraction);
-      if (std::abs((p + t * (q - p) - f.o).dot(f.n)) < near) {
+      // Only a small move: the new place must stay as close to the front as to the sheet, and
+      // must not be a sliver away from an end of the edge (an end on the sheet already takes
+      // the cut).
+      const double t = da / (da - db);
+      if (t >= settings.minEdgeFraction && t <= 1.0 - settings.minEdgeFraction &&
+          std::abs((p + t * (q - p) - f.o).dot(f.n)) < near) {
         x.t = t;
         ++change.frontSnaps;
       }
@@ -973,6 +1035,10 @@ struct Cutter::Impl {
   /// side): dissociates the sewn faces that lie on it.
   CellState dissociateFacesOnSheet(std::uint32_t c, const std::vector<std::vector<Dart>>& faces, const Sides& side,
                                    double cutTol, CutChange& change, std::vector<std::uint32_t>& touched) {
+    // A cell with every vertex on the sheet is a sliver along it: cutting its faces would cut
+    // it loose.
+    if (std::all_of(side.begin(), side.end(), [](const auto& ps) { return ps.second == 0; }))
+      return CellState::Untouched;
     bool any = false;
     for (const auto& face : faces) {
       if (lcc.is_free<3>(face[0]))
@@ -994,23 +1060,60 @@ struct Cutter::Impl {
     return any ? CellState::Split : CellState::Untouched;
   }
 
+  /// +1 or -1 when the vertices of the face of dart @p d that are off the cut all lie on that
+  /// side; 0 when none is off the cut or they lie on both sides.
+  int faceSideOf(Dart d, const Sides& side) const {
+    bool plus = false, minus = false;
+    Dart cur = d;
+    do {
+      const int s = side.at(m.particleOf(cur));
+      plus |= s > 0;
+      minus |= s < 0;
+      cur = lcc.alpha<0, 1>(cur);
+    } while (cur != d);
+    return plus == minus ? 0 : plus ? 1 : -1;
+  }
+
+  /// The two positions of face @p face (a forward cycle) to join by a new edge so that each
+  /// part lies on one side (see pickCutPoints). False when the face needs no split.
+  bool faceCutPositions(const std::vector<Dart>& face, const Sides& side, std::size_t& i, std::size_t& j) const {
+    std::vector<int> seq(face.size()), across(face.size());
+    for (std::size_t k = 0; k < face.size(); ++k) {
+      seq[k] = side.at(m.particleOf(face[k]));
+      across[k] = faceSideOf(lcc.alpha<2>(face[k]), side);
+    }
+    std::array<std::size_t, 2> at{};
+    if (!pickCutPoints(seq, across, at))
+      return false;
+    i = at[0];
+    j = at[1];
+    return true;
+  }
+
   /// Splits cell c between its '+' and '-' vertices (@p side), through the crossings of the
   /// edges between them. A @p wall split dissociates the new face (two cut walls); otherwise
   /// the two parts stay sewn. Returns the new cell (the '-' part), or -1 when the cell's cut
   /// pattern is not supported (nothing changed then).
   std::int64_t splitBySides(std::uint32_t c, Sides& side, const Crossings& crossings, bool wall, CutChange& change,
                             std::vector<std::uint32_t>& touched) {
-    // Each face with both sides needs exactly two points on the cut.
+    // Each face with both sides needs one '+' and one '-' run between its points on the cut
+    // (vertices on it, crossed edges).
     for (const auto& face : facesOfCell(c)) {
-      int plus = 0, minus = 0, onCutCount = 0, crossed = 0;
+      std::vector<int> seq, across;
+      bool allOn = true;
       for (Dart f : face) {
-        const int s = side[m.particleOf(f)];
-        plus += s > 0;
-        minus += s < 0;
-        onCutCount += s == 0;
-        crossed += crossings.count(m.edgeOf(f)) ? 1 : 0;
+        seq.push_back(side[m.particleOf(f)]);
+        across.push_back(faceSideOf(lcc.alpha<2>(f), side));
+        allOn &= seq.back() == 0;
+        if (crossings.count(m.edgeOf(f))) {
+          seq.push_back(0);
+          across.push_back(0);
+        }
       }
-      if (plus && minus && onCutCount + crossed != 2)
+      // A face that lies on the cut (the cell is cut along it already) leaves no single loop.
+      std::vector<std::pair<std::size_t, std::size_t>> runs;
+      std::array<std::size_t, 2> at{};
+      if (allOn || !separatingRuns(seq, runs) || !(runs.empty() || pickCutPoints(seq, across, at)))
         return -1;
     }
 
@@ -1024,18 +1127,11 @@ struct Cutter::Impl {
     }
     // 2) Faces with both sides get an edge between their two cut points.
     for (const auto& face : facesOfCell(c)) {
-      std::vector<std::size_t> cutPos;
-      int plus = 0, minus = 0;
-      for (std::size_t k = 0; k < face.size(); ++k) {
-        const int s = side[m.particleOf(face[k])];
-        plus += s > 0;
-        minus += s < 0;
-        if (s == 0)
-          cutPos.push_back(k);
-      }
-      if (!(plus && minus) || cutPos.size() != 2)
+      std::size_t i = 0, j = 0;
+      if (!faceCutPositions(face, side, i, j))
         continue;
-      const std::size_t i = cutPos[0], j = cutPos[1];
+      if (i > j)
+        std::swap(i, j);
       if (j - i == 1 || (i == 0 && j == face.size() - 1))
         continue;
       // A face that is not flat splits into triangles other than its own: the cell across it

@@ -128,15 +128,18 @@ TEST(CutFrontsRealData, TiltedBladeOnACurvedPathOverAHeadCtCutsTheSweptArea) {
     steps.push_back({{a, a + edge, b + edge}, {a, b + edge, b}});
   }
   engine::Cutter cutter(map, engine::CutSettings{});
-  std::size_t fronts = 0;
+  std::size_t fronts = 0, unsupported = 0;
   for (const auto& s : steps) {
-    fronts += cutter.cut(s).frontCells;
+    const engine::CutChange change = cutter.cut(s);
+    fronts += change.frontCells;
+    unsupported += change.skippedCells;
     const engine::MapValidation v = map.validate();
     ASSERT_TRUE(v.cgalValid && v.closed && v.orbitCountsMatch && v.positiveVolumes && v.bodyMatches && v.outward)
         << (v.problems.empty() ? "" : v.problems.front());
     ASSERT_LT(v.massRelativeError, 1e-9);
   }
   EXPECT_GT(fronts, 0u);
+  EXPECT_EQ(unsupported, 0u); // every cell the sheet reaches is cut to it
   EXPECT_NEAR(map.totalMass(), mass0, 1e-9 * mass0);
 
   const engine::SurfaceMesh s = map.boundary();

@@ -47,6 +47,18 @@ TEST(CutFronts, ObliqueScenarioCutsToTheBladesDepthAndEnds) {
   EXPECT_NEAR(r.topology.massG, r.topology.massInitialG, 1e-9 * r.topology.massInitialG);
 }
 
+TEST(CutFronts, ObliqueScenarioAtHalfMillimetreCellsCutsEveryCellTheBladeReaches) {
+  const RunReport r = runCutOnly("oblique", {"simulation.spacing_mm=0.5", "volume.crop=auto", "volume.margin_mm=3"});
+  ASSERT_TRUE(r.cut.fidelity);
+  ASSERT_TRUE(r.cut.accuracy);
+  EXPECT_EQ(r.cut.unsupportedCells, 0u);
+  EXPECT_LE(r.cut.accuracy->depthError.meanAbsMm, 0.05);
+  EXPECT_LE(r.cut.accuracy->depthError.maxAbsMm, 0.15);
+  EXPECT_LE(uncutArea(*r.cut.fidelity).fraction, 0.01);
+  EXPECT_TRUE(r.topology.valid);
+  EXPECT_NEAR(r.topology.massG, r.topology.massInitialG, 1e-9 * r.topology.massInitialG);
+}
+
 TEST(CutFronts, ExcisionWedgeComesFreeAndIsRemoved) {
   // The two inclined cuts cross 4 mm under the skin at y = 0: the wedge between them, 6 mm
   // wide at the skin and 30 mm long between the end caps, holds 0.5 x 6 x 4 x 30 = 360 mm^3.
