@@ -1024,9 +1024,38 @@ struct Cutter::Impl {
         if (place == FrontPlace::Straddles)
           return splitAtFront(c, f, fside, change, touched, depth);
       }
+      // The sheet continued to the fronts: where its plane passes within a sliver of an end
+      // of an uncrossed edge, that end lies on the cut (the end is beyond the sheet's edge, so
+      // its distance to the sheet did not say so).
+      bool moved = false;
+      for (Dart d : missing) {
+        const std::uint32_t a = m.particleOf(d), b = m.particleOf(lcc.alpha<0>(d));
+        const double t = dist[a] - dist[b] > 0 ? dist[a] / (dist[a] - dist[b]) : 0.5;
+        if (t >= settings.minEdgeFraction && t <= 1.0 - settings.minEdgeFraction)
+          continue;
+        const std::uint32_t end = t < settings.minEdgeFraction ? a : b;
+        moved |= side[end] != 0;
+        side[end] = 0;
+      }
+      if (moved)
+        for (auto it = crossings.begin(); it != crossings.end();) {
+          const Dart d = it->second.dart;
+          if (side[m.particleOf(d)] == 0 || side[m.particleOf(lcc.alpha<0>(d))] == 0)
+            it = crossings.erase(it);
+          else
+            ++it;
+        }
       const Crossings extended = crossingsBySides(faces, side, [&](std::uint32_t p) { return dist.at(p); });
-      for (Dart d : missing)
-        crossings[m.edgeOf(d)] = extended.at(m.edgeOf(d));
+      for (auto& [e, x] : crossings)
+        if (x.t < 0)
+          x = extended.at(e);
+      bool plus = false, minus = false;
+      for (const auto& [p, sd] : side) {
+        plus |= sd > 0;
+        minus |= sd < 0;
+      }
+      if (!(plus && minus))
+        return dissociateFacesOnSheet(c, faces, side, cutTol, change, touched);
     }
     return splitBySides(c, side, crossings, true, change, touched) >= 0 ? CellState::Split : CellState::Skipped;
   }

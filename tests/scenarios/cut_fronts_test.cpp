@@ -65,6 +65,9 @@ TEST(CutFronts, ExcisionWedgeComesFreeAndIsRemoved) {
   const RunReport r = runCutOnly("excision", {"volume.crop=auto", "volume.margin_mm=3", "simulation.dt=0.05"});
   ASSERT_TRUE(r.excision);
   EXPECT_GT(r.excision->removedCells, 100u);
+  // Where the end caps meet the inclined cuts, almost every cell is cut to the sheets (a
+  // cell left to the lattice-face fallback can cut a stray fragment loose).
+  EXPECT_LE(r.cut.unsupportedCells, 5u);
   EXPECT_NEAR(r.excision->removedVolumeMm3, 360.0, 0.05 * 360.0);
   EXPECT_GT(r.excision->removedMassG, 0.0);
   // The mass that left is the removed cells' mass (the inclined cuts themselves change the
