@@ -16,14 +16,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-/// Runs built-in scenario @p name with the cut and scoring only, plus @p extra overrides.
-RunReport runCutOnly(const std::string& name, std::vector<std::string> extra = {}) {
+/// Runs built-in scenario @p name with the cut and scoring only, plus @p extra overrides,
+/// into an output folder of its own (@p tag tells two runs of one scenario apart).
+RunReport runCutOnly(const std::string& name, std::vector<std::string> extra = {}, const std::string& tag = "") {
   ParseOptions po;
   po.overrides = {"simulation.physics=~", "render=~", "report.html=false"};
   po.overrides.insert(po.overrides.end(), extra.begin(), extra.end());
   const Scenario sc = parseScenarioFile(builtinScenarioDir() + "/" + name + ".yaml", po);
   RunOptions ro;
-  ro.outDir = (fs::path(INCISE_TEST_TMP) / ("cut-fronts-" + name)).string();
+  ro.outDir = (fs::path(INCISE_TEST_TMP) / ("cut-fronts-" + name + tag)).string();
   ro.force = true;
   ro.progress = false;
   return runScenario(sc, ro).report;
@@ -48,7 +49,7 @@ TEST(CutFronts, ObliqueScenarioCutsToTheBladesDepthAndEnds) {
 }
 
 TEST(CutFronts, ObliqueScenarioAtHalfMillimetreCellsCutsEveryCellTheBladeReaches) {
-  const RunReport r = runCutOnly("oblique", {"simulation.spacing_mm=0.5", "volume.crop=auto", "volume.margin_mm=3"});
+  const RunReport r = runCutOnly("oblique", {"simulation.spacing_mm=0.5", "volume.crop=auto", "volume.margin_mm=3"}, "-half-mm");
   ASSERT_TRUE(r.cut.fidelity);
   ASSERT_TRUE(r.cut.accuracy);
   EXPECT_EQ(r.cut.unsupportedCells, 0u);
