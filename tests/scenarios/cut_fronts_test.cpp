@@ -16,14 +16,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-/// Runs built-in scenario @p name with the cut and scoring only, plus @p extra overrides.
-RunReport runCutOnly(const std::string& name, std::vector<std::string> extra = {}) {
+/// Runs built-in scenario @p name with the cut and scoring only, plus @p extra overrides,
+/// into an output folder of its own (@p tag tells two runs of one scenario apart).
+RunReport runCutOnly(const std::string& name, std::vector<std::string> extra = {}, const std::string& tag = "") {
   ParseOptions po;
   po.overrides = {"simulation.physics=~", "render=~", "report.html=false"};
   po.overrides.insert(po.overrides.end(), extra.begin(), extra.end());
   const Scenario sc = parseScenarioFile(builtinScenarioDir() + "/" + name + ".yaml", po);
   RunOptions ro;
-  ro.outDir = (fs::path(INCISE_TEST_TMP) / ("cut-fronts-" + name)).string();
+  ro.outDir = (fs::path(INCISE_TEST_TMP) / ("cut-fronts-" + name + tag)).string();
   ro.force = true;
   ro.progress = false;
   return runScenario(sc, ro).report;
@@ -47,12 +48,27 @@ TEST(CutFronts, ObliqueScenarioCutsToTheBladesDepthAndEnds) {
   EXPECT_NEAR(r.topology.massG, r.topology.massInitialG, 1e-9 * r.topology.massInitialG);
 }
 
+TEST(CutFronts, ObliqueScenarioAtHalfMillimetreCellsCutsEveryCellTheBladeReaches) {
+  const RunReport r = runCutOnly("oblique", {"simulation.spacing_mm=0.5", "volume.crop=auto", "volume.margin_mm=3"}, "-half-mm");
+  ASSERT_TRUE(r.cut.fidelity);
+  ASSERT_TRUE(r.cut.accuracy);
+  EXPECT_EQ(r.cut.unsupportedCells, 0u);
+  EXPECT_LE(r.cut.accuracy->depthError.meanAbsMm, 0.05);
+  EXPECT_LE(r.cut.accuracy->depthError.maxAbsMm, 0.15);
+  EXPECT_LE(uncutArea(*r.cut.fidelity).fraction, 0.01);
+  EXPECT_TRUE(r.topology.valid);
+  EXPECT_NEAR(r.topology.massG, r.topology.massInitialG, 1e-9 * r.topology.massInitialG);
+}
+
 TEST(CutFronts, ExcisionWedgeComesFreeAndIsRemoved) {
   // The two inclined cuts cross 4 mm under the skin at y = 0: the wedge between them, 6 mm
   // wide at the skin and 30 mm long between the end caps, holds 0.5 x 6 x 4 x 30 = 360 mm^3.
   const RunReport r = runCutOnly("excision", {"volume.crop=auto", "volume.margin_mm=3", "simulation.dt=0.05"});
   ASSERT_TRUE(r.excision);
   EXPECT_GT(r.excision->removedCells, 100u);
+  // Where the end caps meet the inclined cuts, almost every cell is cut to the sheets (a
+  // cell left to the lattice-face fallback can cut a stray fragment loose).
+  EXPECT_LE(r.cut.unsupportedCells, 5u);
   EXPECT_NEAR(r.excision->removedVolumeMm3, 360.0, 0.05 * 360.0);
   EXPECT_GT(r.excision->removedMassG, 0.0);
   // The mass that left is the removed cells' mass (the inclined cuts themselves change the
