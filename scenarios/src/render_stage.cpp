@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <optional>
 
 #include <cerrno>
 #include <fcntl.h>
@@ -14,6 +15,7 @@
 #include <unistd.h>
 
 #include "incise/base/error.h"
+#include "target_view.h"
 
 #ifdef INCISE_WITH_RENDER
 #include "incise/render/camera_check.h"
@@ -133,9 +135,18 @@ public:
         for (int a = 0; a < 3; ++a)
           line.points.push_back(float(p[a]));
       line.color = {0.1f, 0.75f, 1.0f};
-      line.widthPx = 2.5f;
+      line.widthPx = 1.5f;
       lines_.push_back(line);
     }
+  }
+
+  void setPlanLine(const std::vector<Eigen::Vector3d>& points) override {
+    if (lines_.empty() || points.size() < 2)
+      return;
+    lines_.front().points.clear();
+    for (const Eigen::Vector3d& p : points)
+      for (int a = 0; a < 3; ++a)
+        lines_.front().points.push_back(float(p[a]));
   }
 
   void setTopology(const engine::SurfaceMesh& s) override {
@@ -171,6 +182,9 @@ public:
     if (!boxSet_) {
       render::boundingBox(positions_.data(), vertexCount_, boxMin_, boxMax_);
       boxSet_ = true;
+      if (sc_.render->camera.kind == CameraDef::Kind::Auto)
+        targetView_ = targetView(sc_, s, sc_.render->camera.fovDeg,
+                                 double(sc_.render->width) / double(sc_.render->height));
     }
   }
 
@@ -280,6 +294,10 @@ private:
       const double el = c.elevationDeg * M_PI / 180;
       cam.eye = f3(c.center + c.radiusMm * Eigen::Vector3d(std::cos(el) * std::sin(a), -std::cos(el) * std::cos(a), std::sin(el)));
       cam.target = f3(c.center);
+    } else if (targetView_) {
+      cam.eye = f3(targetView_->eye);
+      cam.target = f3(targetView_->target);
+      cam.up = f3(targetView_->up);
     } else {
       const double d = radius / std::tan(0.5 * c.fovDeg * M_PI / 180) * 1.1;
       cam.eye = f3(centre + d * Eigen::Vector3d(0, -0.8, 0.6));
@@ -298,7 +316,8 @@ private:
   render::PngWriterQueue queue_{4, 1};
   render::OwnedMesh blade_;
   std::string bladeMissing_;
-  std::vector<render::Polyline> lines_;
+  std::vector<render::Polyline> lines_; ///< the plan line first
+  std::optional<TargetView> targetView_;  ///< the default camera of a run with a target
   std::vector<std::pair<std::uint32_t, std::uint32_t>> lips_;
   std::vector<std::uint32_t> triangles_;
   std::vector<std::uint8_t> colours_;

@@ -22,6 +22,8 @@ public:
   /// @param[in] strain  per-vertex strain for `color_mode: strain` (empty: tissue colours)
   virtual void frame(int index, double t, const std::vector<float>& positions,
                      const std::vector<BladePose>& blades, const std::vector<float>& strain) = 0;
+  /// The planned path where the tissue now carries it (world mm), drawn from the next frame on.
+  virtual void setPlanLine(const std::vector<Eigen::Vector3d>& points) = 0;
   /// True when the scenario asks for strain colours.
   virtual bool wantsStrain() const = 0;
   /// Waits for the PNG writer and encodes the video; returns what the report says of

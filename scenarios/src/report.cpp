@@ -169,6 +169,25 @@ json toJson(const RunReport& r) {
     j["excision"] = {{"removed_cells", r.excision->removedCells},
                      {"removed_volume_mm3", r.excision->removedVolumeMm3},
                      {"removed_mass_g", r.excision->removedMassG}};
+  if (r.boundary) {
+    const BoundarySection& b = *r.boundary;
+    j["boundary"] = {{"anatomical", b.anatomical},
+                     {"held_particles", b.heldParticles()},
+                     {"scenario_pin_particles", b.scenarioPinParticles},
+                     {"crop_face_particles", b.cropFaceParticles},
+                     {"crop_faces", b.cropFaces},
+                     {"rigid_particles", b.rigidParticles},
+                     {"support_particles", b.supportParticles}};
+  }
+  json freed = json::array();
+  for (const FreedPiece& f : r.freedPieces)
+    freed.push_back({{"time_s", f.timeS}, {"cells", f.cells}, {"volume_mm3", f.volumeMm3}, {"mass_g", f.massG}});
+  j["pieces_removed"] = freed;
+  if (r.wound) {
+    const WoundSection& w = *r.wound;
+    j["wound"] = {{"stations", w.stations}, {"gape_mean_mm", w.meanMm}, {"gape_max_mm", w.maxMm},
+                  {"gape_mid_mm", w.midMm}, {"arc_mm", w.arcMm}, {"gape_mm", w.gapeMm}};
+  }
   const TopologySection& t = r.topology;
   j["topology"] = {{"cells", t.cells},
                    {"darts", t.darts},

@@ -222,6 +222,9 @@ std::string plotSection(const RunReport& r) {
   std::vector<double> stepIdx(stepMs.size());
   for (std::size_t i = 0; i < stepIdx.size(); ++i)
     stepIdx[i] = double(i + 1);
+  if (r.wound)
+    o << svgPlot("Wound gape at the skin along the incision", "arc length along the planned path (mm)",
+                 "gape (mm)", {{"gape", "#b3261e", r.wound->arcMm, r.wound->gapeMm}}, false, 2 * tol);
   o << svgPlot("Milliseconds per step", "step", "ms", {{"step time", "#334155", stepIdx, stepMs}});
   o << "</div></section>";
   return o.str();
@@ -246,6 +249,10 @@ std::string metricTables(const RunReport& r) {
       << row("length planned / achieved", fmt(acc->plannedLengthMm, 3, "mm") + " / " + fmt(acc->achievedLengthMm, 3, "mm"))
       << row("damage outside tolerance", fmt(acc->damageAreaMm2, 3, "mm&sup2;"))
       << row("no-go touched", fmt(acc->noGo.touched));
+    if (const auto& w = r.wound)
+      o << row("wound gape at the skin mean / max / mid-length",
+               fmt(w->meanMm, 3, "mm") + " / " + fmt(w->maxMm, 3, "mm") + " / " + fmt(w->midMm, 3, "mm") + " (" +
+                   fmt(w->stations) + " stations)");
   } else {
     o << row("accuracy", "no target in the scenario");
   }
@@ -274,13 +281,23 @@ std::string stateTables(const RunReport& r) {
     o << row("NaN particles reset", flag(c.nanCount)) << row("inverted cluster fits", flag(c.invertedClusters))
       << row("degenerate clusters", fmt(c.degenerateClusters))
       << row("pseudo-inverse clamps", fmt(c.pseudoInverseClamps))
-      << row("speed-limit hits", flag(c.speedLimitHits)) << row("max speed", fmt(c.maxSpeed, 4, "mm/s"))
+      << row("speed-limit hits", flag(c.speedLimitHits))
+      << row("max speed", c.speedLimitHits ? "<span class='bad'>&#9888; " + fmt(c.maxSpeed, 4, "mm/s") + "</span>"
+                                           : fmt(c.maxSpeed, 4, "mm/s"))
       << row("kinetic energy", fmt(c.kineticEnergy, 4, "g mm&sup2;/s&sup2;"))
       << row("elastic energy", fmt(c.elasticEnergy, 4, "g mm&sup2;/s&sup2;"))
       << row("energy drift", fmt(c.energyDrift, 4, "g mm&sup2;/s&sup2;"))
       << row("steps re-run", flag(c.stepsRerun)) << row("reclusterings", fmt(c.reclusterings))
       << row("clusters", fmt(st->clusters)) << row("memberships", fmt(st->memberships))
       << row("plastic stage ran", fmt(c.plasticStageRan));
+    if (const auto& b = r.boundary) {
+      std::string faces;
+      for (const auto& [face, n] : b->cropFaces)
+        faces += (faces.empty() ? " (" : ", ") + face + " " + fmt(n);
+      o << row("held: scenario pins / crop faces / rigid / support",
+               fmt(b->scenarioPinParticles) + " / " + fmt(b->cropFaceParticles) + (faces.empty() ? "" : faces + ")") +
+                   " / " + fmt(b->rigidParticles) + " / " + fmt(b->supportParticles) + " particles");
+    }
     for (const StabilitySection::Check& k : st->plausibility)
       o << row("peak " + k.name, fmt(k.value, 3, "") + " (limit " + fmt(k.limit, 3, "") + ", step " + fmt(k.step) + ")");
     if (st->stopped)
@@ -293,6 +310,7 @@ std::string stateTables(const RunReport& r) {
   o << row("cells", fmt(t.cells)) << row("darts", fmt(t.darts)) << row("particles", fmt(t.particles))
     << row("edges", fmt(t.edges)) << row("boundary faces", fmt(t.boundaryFaces))
     << row("pieces", t.pieces > 1 ? "<span class='bad'>" + fmt(t.pieces) + " (pieces were cut free)</span>" : fmt(t.pieces))
+    << row("pieces cut free and removed", flag(r.freedPieces.size()))
     << row("valid", fmt(t.valid)) << row("mass", fmt(t.massG, 6, "g"))
     << row("mass change (relative)", fmt(t.massRelativeChange(), 3));
   const StepTimeStats s = stepTimeStats(r.timing);

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <map>
 #include <set>
 
@@ -28,9 +29,12 @@
 #include "incise/scenarios/plan.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/volume.h"
+#include "boundary.h"
+#include "freed_pieces.h"
 #include "memory_check.h"
 #include "output_dir.h"
 #include "render_stage.h"
+#include "wound.h"
 
 namespace fs = std::filesystem;
 
@@ -87,6 +91,7 @@ struct Executed {
 struct Scene {
   volumes::SampledField field;
   double cellSize = 1.0; ///< mm
+  LatticePlacement lattice; ///< for the anatomical boundary conditions
 };
 
 Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report, Executed& done) {
@@ -112,6 +117,11 @@ Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report,
   scene.field = volumes::sampleField(volume, fo);
   scene.cellSize = scene.field.cellSize();
   checkIsoInRange(sc, scene.field.values, scene.field.dims);
+  scene.lattice.indexToWorld = scene.field.indexToWorld;
+  scene.lattice.dims = scene.field.dims;
+  scene.lattice.cellSizeMm = scene.cellSize;
+  const volumes::WorldBox bounds = volumes::worldBounds(volume);
+  scene.lattice.volumeBounds = {bounds.min[0], bounds.min[1], bounds.min[2], bounds.max[0], bounds.max[1], bounds.max[2]};
   report.timing.stageMs["classify"] = msSince(t0);
   done.mark(Stage::Classify);
 
@@ -204,12 +214,15 @@ std::vector<std::uint32_t> pinnedParticles(const PinRegion& pin, const engine::B
   return out;
 }
 
-/// The pin groups of the scenario; the first region that holds a particle owns it.
-std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDef& body,
-                                        std::vector<std::string>& warnings) {
+/// The pin groups: the scenario's regions (the first region that holds a particle owns it),
+/// then the anatomical holds (crop faces, rigid tissue, support), each one group.
+std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDef& body, const LatticePlacement& lattice,
+                                        RunReport& report) {
   const auto& pins = sc.simulation.physics->pins;
   std::vector<engine::PinGroup> groups(pins.size());
   std::vector<std::uint8_t> taken(body.particleCount(), 0);
+  BoundarySection section;
+  section.anatomical = sc.simulation.physics->anatomicalBoundary;
   for (std::size_t r = 0; r < pins.size(); ++r) {
     for (std::uint32_t p : pinnedParticles(pins[r], body))
       if (!taken[p]) {
@@ -217,14 +230,29 @@ std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDe
         groups[r].particles.push_back(p);
       }
     if (groups[r].particles.empty())
-      warnings.push_back(sc.sourceName + ": simulation.physics.pins[" + std::to_string(r) +
-                         "] holds no particle of the cropped body");
+      report.warnings.push_back(sc.sourceName + ": simulation.physics.pins[" + std::to_string(r) +
+                                "] holds no particle of the cropped body");
+    section.scenarioPinParticles += groups[r].particles.size();
     const PinRegion* region = &pins[r];
     groups[r].offset = [region](double t) { return region->offsetAt(t); };
   }
+  AnatomicalHolds holds = anatomicalHolds(sc, body, lattice, taken);
+  section.cropFaceParticles = holds.cropFaces.size();
+  section.cropFaces = holds.perFace;
+  section.rigidParticles = holds.rigid.size();
+  section.supportParticles = holds.support.size();
+  for (std::vector<std::uint32_t>* held : {&holds.cropFaces, &holds.rigid, &holds.support})
+    if (!held->empty())
+      groups.push_back({std::move(*held), {}});
   if (std::all_of(taken.begin(), taken.end(), [](std::uint8_t t) { return t != 0; }))
-    throw InputError(sc.sourceName + ": simulation.physics.pins hold every particle; nothing "
-                     "could move. Pin only the borders");
+    throw InputError(sc.sourceName + ": simulation.physics.pins and the anatomical boundary conditions hold "
+                     "every particle; nothing could move. Pin only the borders, enlarge volume.margin_mm or "
+                     "set simulation.physics.boundary: none");
+  if (section.heldParticles() == 0 && sc.simulation.gravity.norm() > 0)
+    report.warnings.push_back(sc.sourceName + ": nothing holds the body (no pins, no crop face through tissue, "
+                              "no rigid tissue, no support): it falls under gravity; add simulation.physics.support "
+                              "or pins");
+  report.boundary = section;
   return groups;
 }
 
@@ -244,12 +272,12 @@ engine::SimulationOptions simulationOptions(const Scenario& sc, const StagePlan&
   return o;
 }
 
-std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const StagePlan& plan,
+std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const StagePlan& plan, const Scene& scene,
                                                    engine::TissueMap map, RunReport& report) {
   const auto t0 = Clock::now();
   auto sim = std::make_unique<engine::Simulation>(std::move(map), simulationOptions(sc, plan));
   if (const engine::Solver* solver = sim->solver()) {
-    sim->setPins(pinGroups(sc, sim->map().body(), report.warnings));
+    sim->setPins(pinGroups(sc, sim->map().body(), scene.lattice, report));
     for (const auto& w : solver->warnings())
       report.warnings.push_back("physics: " + w);
     report.timing.stageMs["physics_setup"] = msSince(t0);
@@ -277,6 +305,8 @@ public:
       : sc_(sc), renderer_(renderer), sim_(sim) {
     surface_ = sim.map().boundary();
     renderer_.setTopology(surface_);
+    if (sc.target)
+      anchorPlan(sc.target->path);
   }
   void topologyChanged() { stale_ = true; }
   double ms() const { return ms_; }
@@ -303,6 +333,12 @@ public:
       for (std::uint32_t p : surface_.vertexParticle)
         strain.push_back(p < perParticle.size() ? float(perParticle[p]) : 0.0f);
     }
+    if (!planAnchors_.empty()) {
+      std::vector<Eigen::Vector3d> plan;
+      for (const auto& [particle, offset] : planAnchors_)
+        plan.push_back(x[particle] + offset);
+      renderer_.setPlanLine(plan);
+    }
     renderer_.frame(index_, t, pos, blades, strain);
     outcome.frameTimes.push_back({index_, t});
     ++index_;
@@ -310,9 +346,37 @@ public:
   }
 
 private:
+  /// Ties points of the planned path, about 0.5 mm apart, to the nearest skin particle, so
+  /// that the line drawn follows the tissue as it moves.
+  void anchorPlan(const std::vector<Eigen::Vector3d>& path) {
+    std::vector<std::uint32_t> skin;
+    for (std::size_t t = 0; t < surface_.triangles.size(); ++t)
+      if (surface_.triangleTag[t] == std::uint8_t(engine::FaceTag::Surface))
+        skin.insert(skin.end(), surface_.triangles[t].begin(), surface_.triangles[t].end());
+    std::sort(skin.begin(), skin.end());
+    skin.erase(std::unique(skin.begin(), skin.end()), skin.end());
+    if (skin.empty())
+      return;
+    for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+      const int n = std::max(1, int(std::ceil((path[i + 1] - path[i]).norm() / 0.5)));
+      for (int k = 0; k <= n; ++k) {
+        if (k == n && i + 2 < path.size())
+          continue; // the next segment starts here
+        const Eigen::Vector3d p = path[i] + (path[i + 1] - path[i]) * (double(k) / n);
+        std::uint32_t best = skin.front();
+        for (std::uint32_t v : skin)
+          if ((surface_.positions[v] - p).squaredNorm() < (surface_.positions[best] - p).squaredNorm())
+            best = v;
+        // A fifth of a millimetre outside the skin, so that the surface does not hide it.
+        planAnchors_.push_back({surface_.vertexParticle[best], p - 0.2 * sc_.target->depthDirection - surface_.positions[best]});
+      }
+    }
+  }
+
   const Scenario& sc_;
   RenderStage& renderer_;
   const engine::Simulation& sim_;
+  std::vector<std::pair<std::uint32_t, Eigen::Vector3d>> planAnchors_; ///< particle, offset from it (mm)
   engine::SurfaceMesh surface_;
   bool stale_ = false;
   int index_ = 0;
@@ -334,6 +398,47 @@ std::vector<engine::InstrumentMotion> instrumentMotion(const Scenario& sc, doubl
     out.push_back(std::move(m));
   }
   return out;
+}
+
+bool insideExcision(const ExciseDef& ex, const Eigen::Vector3d& down, const Eigen::Vector3d& c);
+
+/// Removes the pieces the step cut free of everything that holds the body (they would fall for
+/// ever); those inside cut.excise count as the excision. Returns whether it removed any.
+bool dropFreedPieces(const Scenario& sc, engine::Simulation& sim, double t, RunReport& report) {
+  std::function<bool(const Eigen::Vector3d&)> reserved;
+  if (sc.cut.excise) {
+    const ExciseDef* ex = &*sc.cut.excise;
+    const Eigen::Vector3d down = sc.target ? sc.target->depthDirection : Eigen::Vector3d(0, 0, -1);
+    reserved = [ex, down](const Eigen::Vector3d& c) { return insideExcision(*ex, down, c); };
+  }
+  const std::vector<FreedPiece> freed = removeFreedPieces(sim, t, reserved);
+  for (const FreedPiece& f : freed) {
+    if (!f.inExcision) {
+      report.freedPieces.push_back(f);
+      continue;
+    }
+    ExcisionSection& e = report.excision ? *report.excision : report.excision.emplace();
+    e.removedCells += f.cells;
+    e.removedVolumeMm3 += f.volumeMm3;
+    e.removedMassG += f.massG;
+  }
+  return !freed.empty();
+}
+
+/// One warning for all the pieces removed as they came free.
+void warnFreedPieces(RunReport& report) {
+  if (report.freedPieces.empty())
+    return;
+  double volume = 0, mass = 0;
+  for (const FreedPiece& f : report.freedPieces) {
+    volume += f.volumeMm3;
+    mass += f.massG;
+  }
+  char buf[320];
+  std::snprintf(buf, sizeof buf, "%zu piece(s) cut free of everything that holds the body (%.4g mm^3, %.4g g; the "
+                "first at t = %.4g s) were removed as excised so that they do not fall away (pieces_removed)",
+                report.freedPieces.size(), volume, mass, report.freedPieces.front().timeS);
+  report.warnings.push_back(buf);
 }
 
 bool showProgress(const RunOptions& o) { return o.progress && ::isatty(2) && !std::getenv("CI"); }
@@ -378,6 +483,8 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
         for (std::uint32_t c : *list)
           if (sc.tissues[tissueOf[c]].noGo && !out.noGoFirst.count(tissueOf[c]))
             out.noGoFirst[tissueOf[c]] = tb;
+      if (sim.solver())
+        dropFreedPieces(sc, sim, tb, report);
     }
     out.unstable = r.unstable;
     if (monitor && out.unstable.empty())
@@ -397,6 +504,7 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   }
   if (progress)
     std::fprintf(stderr, "\n");
+  warnFreedPieces(report);
   if (const int sig = StopSignals::received()) {
     report.completeness.complete = false;
     report.completeness.stopSignal = sig;
@@ -456,7 +564,8 @@ bool insideExcision(const ExciseDef& ex, const Eigen::Vector3d& down, const Eige
   return in;
 }
 
-/// Removes the pieces the cuts freed that lie (by volume) in the region, never the largest.
+/// Removes the pieces the cuts freed that lie (by volume) in the region, never the largest (with
+/// physics they were removed as they came free; this takes what is left).
 void exciseRegion(const Scenario& sc, engine::Simulation& sim, RunReport& report, LoopOutcome& loop) {
   const auto e0 = Clock::now();
   const ExciseDef& ex = *sc.cut.excise;
@@ -478,7 +587,7 @@ void exciseRegion(const Scenario& sc, engine::Simulation& sim, RunReport& report
     if (largest < 0 || v.second > volumeInOut[largest].second)
       largest = p;
   std::vector<std::uint32_t> doomed;
-  ExcisionSection section;
+  ExcisionSection section = report.excision.value_or(ExcisionSection{}); // pieces removed as they came free
   for (std::uint32_t c = 0; c < piece.size(); ++c)
     if (piece[c] >= 0 && piece[c] != largest &&
         volumeInOut[piece[c]].first > 0.5 * volumeInOut[piece[c]].second) {
@@ -486,9 +595,9 @@ void exciseRegion(const Scenario& sc, engine::Simulation& sim, RunReport& report
       section.removedVolumeMm3 += cellVolume[c];
       section.removedMassG += sim.map().materials()[sim.map().cellTissues()[c]].density * cellVolume[c];
     }
-  section.removedCells = sim.excise(doomed).removedCells.size();
+  section.removedCells += sim.excise(doomed).removedCells.size();
   report.excision = section;
-  if (doomed.empty())
+  if (section.removedCells == 0)
     report.warnings.push_back("cut.excise: no piece inside the region was cut free, so nothing was removed");
   loop.surfaceStale = true;
   report.timing.stageMs["excise"] = msSince(e0);
@@ -755,7 +864,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
 
   const Scene scene = prepareScene(sc, plan, report, done);
   if (!options.ignoreMemoryEstimate) checkSceneFits(sc, scene);
-  std::unique_ptr<engine::Simulation> sim = makeSimulation(sc, plan, meshScene(sc, scene, report, done), report);
+  std::unique_ptr<engine::Simulation> sim = makeSimulation(sc, plan, scene, meshScene(sc, scene, report, done), report);
   std::unique_ptr<RenderStage> renderer;
   if (plan.runs(Stage::Render)) {
     fs::create_directories(out.staging() / "frames");
@@ -769,6 +878,8 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
 
   const engine::SurfaceMesh surface = sim->map().boundary();
   scoreCut(sc, *sim, scene, surface, loop, report);
+  if (sc.target && report.cut.achievedAreaMm2 > 0)
+    report.wound = measureWound(*sc.target, surface, sim->positions(), scene.cellSize);
   done.mark(Stage::Score);
   const auto w0 = Clock::now();
   const engine::SurfaceMesh final = deformedSurface(*sim, surface);

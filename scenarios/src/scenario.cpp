@@ -381,7 +381,7 @@ void readTissues(Context& ctx, const TreeNode& n) {
       tissues.push_back(tissue);
       continue;
     }
-    c.checkKeys(t, path, {"name", "range", "iso", "material", "no_go"});
+    c.checkKeys(t, path, {"name", "range", "iso", "material", "no_go", "rigid"});
     if (const TreeNode* name = c.required(t, "name", path, "give each tissue a name")) {
       if (auto s = c.string(*name, join(path, "name"))) {
         if (s->empty())
@@ -426,6 +426,7 @@ void readTissues(Context& ctx, const TreeNode& n) {
     if (const TreeNode* m = t.find("material"))
       readMaterial(c, *m, join(path, "material"), tissue.material);
     c.flag(t, "no_go", path, tissue.noGo);
+    c.flag(t, "rigid", path, tissue.rigid);
     tissues.push_back(tissue);
   }
 
@@ -497,6 +498,19 @@ void readMotion(Checker& c, const TreeNode& n, const std::string& path, PinRegio
   }
 }
 
+/// A plane given as {point, normal} (mm; the normal made unit).
+void readPlane(Checker& c, const TreeNode& pl, const std::string& plp, Eigen::Vector3d& point, Eigen::Vector3d& normal) {
+  if (!c.isMap(pl, plp, "a map {point, normal}"))
+    return;
+  c.checkKeys(pl, plp, {"point", "normal"});
+  if (const TreeNode* pt = c.required(pl, "point", plp, "give a point [x, y, z] on the plane in mm"))
+    if (auto v = c.vec3(*pt, join(plp, "point")))
+      point = *v;
+  if (const TreeNode* nn = c.required(pl, "normal", plp, "give the plane normal [x, y, z]"))
+    if (auto v = c.direction(*nn, join(plp, "normal")))
+      normal = *v;
+}
+
 void readPhysics(Context& ctx, const TreeNode& n) {
   Checker& c = ctx.c;
   const std::string path = "simulation.physics";
@@ -508,7 +522,16 @@ void readPhysics(Context& ctx, const TreeNode& n) {
   }
   if (!c.isMap(n, path))
     return;
-  c.checkKeys(n, path, {"clusters", "cluster_radius_mm", "pins"});
+  c.checkKeys(n, path, {"clusters", "cluster_radius_mm", "pins", "boundary", "support"});
+  if (const TreeNode* b = n.find("boundary"))
+    if (auto k = c.choice(*b, join(path, "boundary"), {"anatomical", "none"}))
+      physics.anatomicalBoundary = *k == 0;
+  if (const TreeNode* sp = n.find("support")) {
+    const std::string spp = join(path, "support");
+    PhysicsDef::Support support;
+    readPlane(c, *sp, spp, support.point, support.normal);
+    physics.support = support;
+  }
   if (c.exclusive(n, "clusters", "cluster_radius_mm", path)) {
     c.whole(n, "clusters", path, physics.clusters, closed(1, 1e7));
     if (physics.clusters > 0)
@@ -536,16 +559,7 @@ void readPhysics(Context& ctx, const TreeNode& n) {
             pin.box = *v;
         } else if (const TreeNode* pl = r.find("plane")) {
           pin.kind = PinRegion::Kind::Plane;
-          const std::string plp = join(p, "plane");
-          if (c.isMap(*pl, plp, "a map {point, normal}")) {
-            c.checkKeys(*pl, plp, {"point", "normal"});
-            if (const TreeNode* pt = c.required(*pl, "point", plp, "give a point [x, y, z] on the plane in mm"))
-              if (auto v = c.vec3(*pt, join(plp, "point")))
-                pin.point = *v;
-            if (const TreeNode* nn = c.required(*pl, "normal", plp, "give the plane normal [x, y, z]"))
-              if (auto v = c.direction(*nn, join(plp, "normal")))
-                pin.normal = *v;
-          }
+          readPlane(c, *pl, join(p, "plane"), pin.point, pin.normal);
         } else if (const TreeNode* tn = r.find("tissue")) {
           pin.kind = PinRegion::Kind::Tissue;
           if (auto name = c.string(*tn, join(p, "tissue"))) {

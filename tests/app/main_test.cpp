@@ -589,6 +589,16 @@ TEST(ValidateCommand, IsoOutsideTheDataIsRefusedWithTheDataRange) {
   }
 }
 
+TEST(ValidateCommand, ATargetOutsideTheVolumeIsRefusedWithTheBounds) {
+  // The slab's volume spans x -18..18 mm: validate reads it and refuses x = 60, as run does.
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n");
+  const auto r = runIncise("validate " + shellQuote((dir / "s.yaml").string()), dir);
+  EXPECT_EQ(r.exitCode, 2) << r.out;
+  EXPECT_CONTAINS(r.err, "s.yaml");
+  EXPECT_CONTAINS(r.err, "target.path[1] (60, 0, 5) mm lies outside the volume's bounds");
+}
+
 TEST(RunCommand, ATargetOffTheSkinIsWarnedWithItsDistance) {
   const fs::path dir = testDir();
   writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[-5, 0, 8], [5, 0, 8]], depth_mm: 2}\n");

@@ -67,6 +67,41 @@ struct ExcisionSection {
   double removedMassG = 0; ///< density x volume of the removed cells
 };
 
+/// The boundary conditions the run applied. Each held particle is counted once, by the first
+/// of: the scenario's pins, the crop faces, rigid tissue, the support.
+struct BoundarySection {
+  bool anatomical = true;               ///< crop faces and rigid tissue held by default
+  std::size_t scenarioPinParticles = 0; ///< held by simulation.physics.pins
+  std::size_t cropFaceParticles = 0;    ///< on a crop face where the volume goes on beyond it
+  std::map<std::string, std::size_t> cropFaces; ///< per face ("x-", "x+", ... lattice axes)
+  std::size_t rigidParticles = 0;       ///< of rigid tissue (bone), with the soft tissue attached to it
+  std::size_t supportParticles = 0;     ///< on or behind the support plane
+  std::size_t heldParticles() const {
+    return scenarioPinParticles + cropFaceParticles + rigidParticles + supportParticles;
+  }
+};
+
+/// A piece the cuts freed from every held particle, removed so that it does not fall away.
+struct FreedPiece {
+  double timeS = 0;        ///< end of the step that freed it, s
+  std::size_t cells = 0;
+  double volumeMm3 = 0;
+  double massG = 0;
+  bool inExcision = false; ///< mostly inside cut.excise: counted in the excision instead
+};
+
+/// The wound's opening along the incision at the skin: at each station of the planned path,
+/// the distance across the cut between the lips' deformed positions, along the direction
+/// across the path (positive: open).
+struct WoundSection {
+  std::vector<double> arcMm;   ///< station arc length along the planned path, mm
+  std::vector<double> gapeMm;  ///< NaN where the station has no lips on both sides
+  double meanMm = 0;           ///< over the stations with a gape
+  double maxMm = 0;
+  double midMm = 0;            ///< at the station nearest the path's middle (NaN if none there)
+  std::size_t stations = 0;    ///< stations with a gape
+};
+
 struct TopologySection {
   std::size_t cells = 0, darts = 0, particles = 0, edges = 0, boundaryFaces = 0, pieces = 0;
   bool valid = false;          ///< CGAL's validity check of the final map
@@ -148,6 +183,9 @@ struct RunReport {
   std::optional<double> score;       ///< 0..100 with a target
   CutSection cut;
   std::optional<ExcisionSection> excision;
+  std::optional<BoundarySection> boundary;   ///< when physics ran
+  std::vector<FreedPiece> freedPieces;       ///< pieces removed during the run
+  std::optional<WoundSection> wound;         ///< with a target and a cut
   TopologySection topology;
   std::optional<StabilitySection> stability; ///< when physics ran
   std::optional<RenderSection> render;       ///< when frames were drawn

@@ -47,6 +47,7 @@ struct Tissue {
   bool isIso = false;            ///< given as `iso: value` (everything >= value)
   engine::Material material;     ///< material.name == name
   bool noGo = false;             ///< touching it is scored as a violation
+  bool rigid = false;            ///< bone: held in place, and holds the soft tissue attached to it
 };
 
 /// A region of the body whose particles are held in place (or moved) by the solver.
@@ -76,6 +77,16 @@ struct PhysicsDef {
   int clusters = 0;             ///< cluster count; 0 = use clusterRadiusMm
   double clusterRadiusMm = 0.0; ///< mm, cluster size when clusters == 0 (default 3 * spacing)
   std::vector<PinRegion> pins;  ///< pinned regions (may be empty)
+  /// Anatomical boundary conditions (the default): tissue on the crop box's faces where the
+  /// volume goes on beyond them, and rigid tissue, are held. `boundary: none` turns them off.
+  bool anatomicalBoundary = true;
+  /// A support plane (table, headrest): particles within half a cell of it or behind it (the
+  /// side opposite `normal`) are held. Unset: none.
+  struct Support {
+    Eigen::Vector3d point{0, 0, 0};  ///< mm
+    Eigen::Vector3d normal{0, 0, 1}; ///< unit, pointing from the support into the body
+  };
+  std::optional<Support> support;
 };
 
 /// Time stepping and discretisation.
@@ -135,7 +146,7 @@ struct CutDef {
 /// The view.
 struct CameraDef {
   enum class Kind {
-    Auto,   ///< frame the body from above and in front
+    Auto,   ///< with a target: its centre along the skin normal; else the body from above and in front
     LookAt, ///< eye / target / up
     Orbit   ///< circle around `center`
   };

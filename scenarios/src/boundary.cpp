@@ -1,0 +1,96 @@
+#include "boundary.h"
+
+#include <cmath>
+
+#include <Eigen/Dense>
+
+namespace incise::scenarios {
+namespace {
+
+/// Lattice coordinates of a world point.
+class LatticeFrame {
+public:
+  explicit LatticeFrame(const LatticePlacement& l) {
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c)
+        a_(r, c) = l.indexToWorld[std::size_t(4 * r + c)];
+      t_[r] = l.indexToWorld[std::size_t(4 * r + 3)];
+    }
+    inverse_ = a_.inverse();
+  }
+  Eigen::Vector3d index(const Eigen::Vector3d& world) const { return inverse_ * (world - t_); }
+  /// The world step of one lattice index along @p axis.
+  Eigen::Vector3d step(int axis) const { return a_.col(axis); }
+
+private:
+  Eigen::Matrix3d a_ = Eigen::Matrix3d::Identity(), inverse_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t_ = Eigen::Vector3d::Zero();
+};
+
+bool insideBounds(const std::array<double, 6>& b, const Eigen::Vector3d& p) {
+  for (int a = 0; a < 3; ++a)
+    if (!(p[a] >= b[std::size_t(a)] && p[a] <= b[std::size_t(a + 3)]))
+      return false;
+  return true;
+}
+
+/// The crop face a particle lies on where the volume goes on beyond it ("x-", ...), or "".
+/// The lattice's outermost tissue samples are at index 1 and dims - 2 (a border of air lies
+/// outside), so a particle within half a cell of them, or between them and the border, is on
+/// the face; the volume goes on when the point one cell further out still lies among its voxels.
+std::string openFace(const LatticeFrame& frame, const LatticePlacement& l, const Eigen::Vector3d& rest) {
+  static const char* const kNames[3][2] = {{"x-", "x+"}, {"y-", "y+"}, {"z-", "z+"}};
+  const Eigen::Vector3d u = frame.index(rest);
+  for (int a = 0; a < 3; ++a) {
+    const bool low = u[a] < 1.5, high = u[a] > double(l.dims[std::size_t(a)]) - 2.5;
+    if (!low && !high)
+      continue;
+    const Eigen::Vector3d beyond = rest + (low ? -1.0 : 1.0) * frame.step(a);
+    if (insideBounds(l.volumeBounds, beyond))
+      return kNames[a][low ? 0 : 1];
+  }
+  return "";
+}
+
+} // namespace
+
+AnatomicalHolds anatomicalHolds(const Scenario& sc, const engine::BodyDef& body, const LatticePlacement& lattice,
+                                std::vector<std::uint8_t>& taken) {
+  AnatomicalHolds out;
+  const PhysicsDef& physics = *sc.simulation.physics;
+  const std::size_t np = body.particleCount();
+  if (physics.anatomicalBoundary) {
+    const LatticeFrame frame(lattice);
+    for (std::uint32_t p = 0; p < np; ++p) {
+      if (taken[p])
+        continue;
+      const std::string face = openFace(frame, lattice, body.restPositions[p]);
+      if (face.empty())
+        continue;
+      taken[p] = 1;
+      out.cropFaces.push_back(p);
+      ++out.perFace[face];
+    }
+    std::vector<std::uint8_t> onBone(np, 0);
+    for (std::size_t c = 0; c < body.cellCount(); ++c)
+      if (sc.tissues[body.cellTissue[c]].rigid)
+        for (std::uint32_t k = body.cellOffsets[c]; k < body.cellOffsets[c + 1]; ++k)
+          onBone[body.cellParticles[k]] = 1;
+    for (std::uint32_t p = 0; p < np; ++p)
+      if (onBone[p] && !taken[p]) {
+        taken[p] = 1;
+        out.rigid.push_back(p);
+      }
+  }
+  if (physics.support) {
+    const double reach = 0.5 * lattice.cellSizeMm;
+    for (std::uint32_t p = 0; p < np; ++p)
+      if (!taken[p] && (body.restPositions[p] - physics.support->point).dot(physics.support->normal) <= reach) {
+        taken[p] = 1;
+        out.support.push_back(p);
+      }
+  }
+  return out;
+}
+
+} // namespace incise::scenarios

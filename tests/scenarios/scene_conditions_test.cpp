@@ -1,0 +1,162 @@
+// The boundary conditions a run applies by default, the pieces it removes as they come free and
+// the wound it measures, on small slabs.
+#include "incise/scenarios/runner.h"
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "incise/base/error.h"
+#include "incise/scenarios/scenario.h"
+
+using namespace incise::scenarios;
+namespace fs = std::filesystem;
+
+namespace {
+
+/// A 40 x 40 x 10 mm slab (top at z = 5) in 2 mm cells, with @p volumeExtra under `volume:`,
+/// @p physicsExtra under `physics:` and @p tail appended (instruments, target).
+std::string slab(const std::string& volumeExtra, const std::string& physicsExtra, const std::string& tail = "") {
+  return "name: slab\n"
+         "volume:\n"
+         "  source: \"phantom:slab?x=40&y=40&z=10&spacing=2\"\n" +
+         volumeExtra +
+         "tissues:\n"
+         "  - name: tissue\n"
+         "    iso: 500\n"
+         "    material: {stiffness: 0.5}\n"
+         "simulation:\n"
+         "  spacing_mm: 2\n"
+         "  dt: 0.01\n"
+         "  steps: 3\n"
+         "  substeps: 8\n"
+         "  iterations: 1\n"
+         "  physics:\n"
+         "    cluster_radius_mm: 6\n" +
+         physicsExtra + tail;
+}
+
+RunResult run(const std::string& yaml, const std::string& name, const std::vector<std::string>& overrides = {}) {
+  ParseOptions po;
+  po.overrides = overrides;
+  const Scenario sc = parseScenarioString(yaml, name + ".yaml", ".", po);
+  const fs::path out = fs::path(INCISE_TEST_TMP) / ("scene_conditions_" + name);
+  fs::remove_all(out);
+  RunOptions o;
+  o.outDir = out.string();
+  o.progress = false;
+  return runScenario(sc, o);
+}
+
+bool hasWarning(const RunReport& r, const std::string& part) {
+  for (const std::string& w : r.warnings)
+    if (w.find(part) != std::string::npos)
+      return true;
+  return false;
+}
+
+} // namespace
+
+TEST(SceneConditions, CropFacesThroughTissueAreHeldAndOnlyThose) {
+  // The crop cuts the slab's four sides (x, y within +-10 mm) but not its top or bottom.
+  const RunResult r = run(slab("  crop: [-10, -10, -20, 10, 10, 20]\n", ""), "crop");
+  ASSERT_EQ(r.exitCode, 0);
+  ASSERT_TRUE(r.report.boundary.has_value());
+  const BoundarySection& b = *r.report.boundary;
+  EXPECT_TRUE(b.anatomical);
+  EXPECT_GT(b.cropFaceParticles, 0u);
+  for (const char* face : {"x-", "x+", "y-", "y+"})
+    EXPECT_GT(b.cropFaces.count(face), 0u) << face;
+  EXPECT_EQ(b.cropFaces.count("z-") + b.cropFaces.count("z+"), 0u);
+  EXPECT_LT(b.cropFaceParticles, r.report.topology.particles / 2);
+  EXPECT_FALSE(hasWarning(r.report, "nothing holds the body"));
+}
+
+TEST(SceneConditions, BoundaryNoneHoldsNothingAndSaysSo) {
+  const RunResult r = run(slab("  crop: [-10, -10, -20, 10, 10, 20]\n", "    boundary: none\n"), "none");
+  ASSERT_TRUE(r.report.boundary.has_value());
+  EXPECT_FALSE(r.report.boundary->anatomical);
+  EXPECT_EQ(r.report.boundary->heldParticles(), 0u);
+  EXPECT_TRUE(hasWarning(r.report, "nothing holds the body"));
+}
+
+TEST(SceneConditions, TheWholeVolumeHasNoCropFaces) {
+  const RunResult r = run(slab("  crop: none\n", "    support: {point: [0, 0, -5], normal: [0, 0, 1]}\n"), "support");
+  ASSERT_EQ(r.exitCode, 0);
+  const BoundarySection& b = *r.report.boundary;
+  EXPECT_EQ(b.cropFaceParticles, 0u);
+  EXPECT_GT(b.supportParticles, 0u); // the slab's bottom rests on it
+  EXPECT_LT(b.supportParticles, r.report.topology.particles / 2);
+}
+
+TEST(SceneConditions, RigidTissueIsHeld) {
+  std::string yaml = slab("  crop: none\n", "");
+  const std::string tissue = "  - name: tissue\n    iso: 500\n";
+  yaml.replace(yaml.find(tissue), tissue.size(),
+               "  - name: bone\n    range: [990, 2000]\n    rigid: true\n  - name: tissue\n    iso: 100\n");
+  const RunResult r = run(yaml, "rigid");
+  ASSERT_EQ(r.exitCode, 0);
+  EXPECT_GT(r.report.boundary->rigidParticles, 0u);
+  EXPECT_EQ(r.report.boundary->cropFaceParticles, 0u);
+}
+
+TEST(SceneConditions, APieceCutFreeIsRemovedAndReported) {
+  // Held at x < 6; the blade goes through the whole slab across y at x = 10, freeing x > 10.
+  const std::string tail =
+      "instruments:\n"
+      "  - blade: {length_mm: 30}\n"
+      "    trajectory:\n"
+      "      keyframes:\n"
+      "        - {t: 0, tip: [10, -25, -8], direction: [0, 0, -1], normal: [1, 0, 0]}\n"
+      "        - {t: 0.1, tip: [10, 25, -8]}\n";
+  const RunResult r =
+      run(slab("  crop: none\n", "    pins: [{plane: {point: [6, 0, 0], normal: [1, 0, 0]}, side: negative}]\n", tail),
+          "freed", {"simulation.steps=30", "simulation.gravity=[0, 0, -1000]"});
+  ASSERT_EQ(r.exitCode, 0);
+  ASSERT_EQ(r.report.freedPieces.size(), 1u);
+  const FreedPiece& f = r.report.freedPieces.front();
+  EXPECT_GT(f.cells, 0u);
+  // The freed part is about 10 x 40 x 10 mm of the 40 x 40 x 10 mm slab.
+  EXPECT_GT(f.volumeMm3, 2000.0);
+  EXPECT_LT(f.volumeMm3, 6000.0);
+  EXPECT_GT(f.massG, 0.0);
+  EXPECT_GT(f.timeS, 0.0);
+  EXPECT_EQ(r.report.topology.pieces, 1u);
+  EXPECT_TRUE(hasWarning(r.report, "removed as excised"));
+}
+
+TEST(SceneConditions, AWoundUnderPrestrainGapes) {
+  // Pinned on all four sides, prestrained, cut 20 mm along x at mid-depth of the slab.
+  std::string yaml = slab("  crop: [-16, -16, -20, 16, 16, 20]\n", "",
+                          "instruments:\n"
+                          "  - blade: {length_mm: 20}\n"
+                          "    trajectory:\n"
+                          "      keyframes:\n"
+                          "        - {t: 0, tip: [-10, 0, 0], direction: [0, 0, -1], normal: [0, 1, 0]}\n"
+                          "        - {t: 0.5, tip: [10, 0, 0]}\n"
+                          "target: {path: [[-10, 0, 5], [10, 0, 5]], depth_mm: 5}\n");
+  const std::string material = "material: {stiffness: 0.5}";
+  yaml.replace(yaml.find(material), material.size(), "material: {stiffness: 0.5, prestrain: 0.2}");
+  const RunResult r = run(yaml, "wound", {"simulation.steps=70"});
+  ASSERT_EQ(r.exitCode, 0);
+  ASSERT_TRUE(r.report.wound.has_value());
+  const WoundSection& w = *r.report.wound;
+  EXPECT_GE(w.stations, 10u);
+  EXPECT_GT(w.meanMm, 0.05);
+  EXPECT_GE(w.maxMm, w.meanMm);
+  EXPECT_EQ(w.arcMm.size(), w.gapeMm.size());
+}
+
+TEST(SceneConditions, AnUnknownBoundaryIsRefusedWithTheChoices) {
+  try {
+    parseScenarioString(slab("", "    boundary: sometimes\n"), "bad.yaml", ".");
+    FAIL() << "boundary: sometimes was accepted";
+  } catch (const incise::InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("bad.yaml"), std::string::npos) << m;
+    EXPECT_NE(m.find("simulation.physics.boundary"), std::string::npos) << m;
+    EXPECT_NE(m.find("anatomical"), std::string::npos) << m;
+  }
+}
