@@ -25,12 +25,8 @@ simulation:
   duration: 6
   physics:
     cluster_radius_mm: 4
-    pins:                       # hold the crop's cut faces and the deep layers
-      - {plane: {point: [0, 0, 88], normal: [0, 0, 1]}, side: negative}
-      - {plane: {point: [-22, 0, 0], normal: [1, 0, 0]}, side: negative}
-      - {plane: {point: [22, 0, 0], normal: [1, 0, 0]}, side: positive}
-      - {plane: {point: [0, -8, 0], normal: [0, 1, 0]}, side: negative}
-      - {plane: {point: [0, 8, 0], normal: [0, 1, 0]}, side: positive}
+    # No pins: the crop's faces through the head are held 3 mm deep (simulation.physics.boundary
+    # and crop_hold_mm), as the head beyond them would hold them.
 
 instruments:
   - name: scalpel
@@ -64,6 +60,4 @@ render:
   width: 640
   height: 480
   every_steps: 6
-  camera:
-    orbit: {center: [0, 0, 95], radius: 120, elevation_deg: 40, turns: 0.25}
-    fov_deg: 35
+  camera: {fov_deg: 35}         # the default view: along the skin normal at the target's centre

@@ -1,5 +1,6 @@
 #include "boundary.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Dense>
@@ -34,15 +35,16 @@ bool insideBounds(const std::array<double, 6>& b, const Eigen::Vector3d& p) {
   return true;
 }
 
-/// The crop face a particle lies on where the volume goes on beyond it ("x-", ...), or "".
-/// The lattice's outermost tissue samples are at index 1 and dims - 2 (a border of air lies
-/// outside), so a particle within half a cell of them, or between them and the border, is on
-/// the face; the volume goes on when the point one cell further out still lies among its voxels.
-std::string openFace(const LatticeFrame& frame, const LatticePlacement& l, const Eigen::Vector3d& rest) {
+/// The crop face a particle lies in the held band of, where the volume goes on beyond it ("x-",
+/// ...), or "". The lattice's outermost tissue samples are at index 1 and dims - 2 (a border of
+/// air lies outside); the band reaches @p band cells inwards from them (and out to the border);
+/// the volume goes on when the point one cell further out still lies among its voxels.
+std::string openFace(const LatticeFrame& frame, const LatticePlacement& l, const Eigen::Vector3d& rest,
+                     double band) {
   static const char* const kNames[3][2] = {{"x-", "x+"}, {"y-", "y+"}, {"z-", "z+"}};
   const Eigen::Vector3d u = frame.index(rest);
   for (int a = 0; a < 3; ++a) {
-    const bool low = u[a] < 1.5, high = u[a] > double(l.dims[std::size_t(a)]) - 2.5;
+    const bool low = u[a] < 1 + band, high = u[a] > double(l.dims[std::size_t(a)]) - 2 - band;
     if (!low && !high)
       continue;
     const Eigen::Vector3d beyond = rest + (low ? -1.0 : 1.0) * frame.step(a);
@@ -61,10 +63,12 @@ AnatomicalHolds anatomicalHolds(const Scenario& sc, const engine::BodyDef& body,
   const std::size_t np = body.particleCount();
   if (physics.anatomicalBoundary) {
     const LatticeFrame frame(lattice);
+    // Half a cell at least; a band of d mm holds the samples within d - h/2 of the face layer.
+    const double band = std::max(0.5, physics.cropHoldMm / lattice.cellSizeMm - 0.5);
     for (std::uint32_t p = 0; p < np; ++p) {
       if (taken[p])
         continue;
-      const std::string face = openFace(frame, lattice, body.restPositions[p]);
+      const std::string face = openFace(frame, lattice, body.restPositions[p], band);
       if (face.empty())
         continue;
       taken[p] = 1;

@@ -522,7 +522,8 @@ void readPhysics(Context& ctx, const TreeNode& n) {
   }
   if (!c.isMap(n, path))
     return;
-  c.checkKeys(n, path, {"clusters", "cluster_radius_mm", "pins", "boundary", "support"});
+  c.checkKeys(n, path, {"clusters", "cluster_radius_mm", "pins", "boundary", "support", "crop_hold_mm"});
+  c.num(n, "crop_hold_mm", path, physics.cropHoldMm, above(0));
   if (const TreeNode* b = n.find("boundary"))
     if (auto k = c.choice(*b, join(path, "boundary"), {"anatomical", "none"}))
       physics.anatomicalBoundary = *k == 0;

@@ -161,7 +161,9 @@ TEST(Scenario, ScalpScenarioCropsAroundTheCut) {
   ASSERT_TRUE(crop);
   EXPECT_NEAR(crop->min.z(), 93.4 - 0.25 - 10, 1e-6); // deepest blade tip, sweep step, margin
   EXPECT_NEAR(crop->min.x(), -15 - 0.25 - 10, 1e-6);
-  EXPECT_EQ(s.render->camera.kind, CameraDef::Kind::Orbit);
+  EXPECT_EQ(s.render->camera.kind, CameraDef::Kind::Auto); // along the skin normal at the target
+  EXPECT_TRUE(s.simulation.physics->pins.empty());          // the crop faces hold the scalp
+  EXPECT_TRUE(s.simulation.physics->anatomicalBoundary);
   // ch2's world bounds: x -90..90, y -126..90, z -72..108.
   incise::volumes::WorldBox bounds{{-90, -126, -72}, {90, 90, 108}};
   EXPECT_NO_THROW(checkTargetInside(s, bounds));

@@ -60,8 +60,9 @@ bool hasWarning(const RunReport& r, const std::string& part) {
 } // namespace
 
 TEST(SceneConditions, CropFacesThroughTissueAreHeldAndOnlyThose) {
-  // The crop cuts the slab's four sides (x, y within +-10 mm) but not its top or bottom.
-  const RunResult r = run(slab("  crop: [-10, -10, -20, 10, 10, 20]\n", ""), "crop");
+  // The crop cuts the slab's four sides (x, y within +-16 mm) but not its top or bottom; the
+  // held band is one cell (2 mm) deep.
+  const RunResult r = run(slab("  crop: [-16, -16, -20, 16, 16, 20]\n", "    crop_hold_mm: 2\n"), "crop");
   ASSERT_EQ(r.exitCode, 0);
   ASSERT_TRUE(r.report.boundary.has_value());
   const BoundarySection& b = *r.report.boundary;
@@ -72,6 +73,15 @@ TEST(SceneConditions, CropFacesThroughTissueAreHeldAndOnlyThose) {
   EXPECT_EQ(b.cropFaces.count("z-") + b.cropFaces.count("z+"), 0u);
   EXPECT_LT(b.cropFaceParticles, r.report.topology.particles / 2);
   EXPECT_FALSE(hasWarning(r.report, "nothing holds the body"));
+}
+
+TEST(SceneConditions, ADeeperHoldBandHoldsMore) {
+  const std::string crop = "  crop: [-16, -16, -20, 16, 16, 20]\n";
+  const RunResult thin = run(slab(crop, "    crop_hold_mm: 2\n"), "band2");
+  const RunResult deep = run(slab(crop, "    crop_hold_mm: 6\n"), "band6");
+  ASSERT_EQ(thin.exitCode, 0);
+  ASSERT_EQ(deep.exitCode, 0);
+  EXPECT_GT(deep.report.boundary->cropFaceParticles, thin.report.boundary->cropFaceParticles + 100);
 }
 
 TEST(SceneConditions, BoundaryNoneHoldsNothingAndSaysSo) {

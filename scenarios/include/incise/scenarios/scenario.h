@@ -80,6 +80,8 @@ struct PhysicsDef {
   /// Anatomical boundary conditions (the default): tissue on the crop box's faces where the
   /// volume goes on beyond them, and rigid tissue, are held. `boundary: none` turns them off.
   bool anatomicalBoundary = true;
+  /// How deep into the body from a crop face the held band reaches, mm (at least one cell).
+  double cropHoldMm = 3.0;
   /// A support plane (table, headrest): particles within half a cell of it or behind it (the
   /// side opposite `normal`) are held. Unset: none.
   struct Support {
