@@ -97,8 +97,13 @@ public:
     rs.height = r.height;
     rs.samples = r.samples;
     rs.background = f3(r.background);
-    if (!r.lights.empty())
+    if (r.lightsDefault && r.camera.kind == CameraDef::Kind::Auto && sc.target) {
+      // The default view looks at the skin along its normal: light it from about there.
+      const Eigen::Vector3d out = -sc.target->depthDirection;
+      rs.lightDir = f3((out + 0.35 * out.unitOrthogonal()).normalized());
+    } else if (!r.lights.empty()) {
       rs.lightDir = f3(-r.lights.front().direction);
+    }
     // Strain colours need the solver's MLS strain; without physics there is none to show.
     strain_ = r.colorMode == RenderDef::ColorMode::Strain && sc.hasPhysics();
     rs.heatMap = strain_;
@@ -228,10 +233,13 @@ public:
       for (const auto& w : render::cameraWarnings(cam, boxMin_, boxMax_, float(sc_.render->width) / float(sc_.render->height)))
         warnings_.push_back(w);
     std::vector<render::Polyline> lines = lines_;
+    // The lips a little further out than the plan line (0.2 mm), so that the cut hides the plan.
+    const Eigen::Vector3d lift = sc_.target ? Eigen::Vector3d(-0.3 * sc_.target->depthDirection) : Eigen::Vector3d::Zero();
     for (const auto& [a, b] : lips_) {
       render::Polyline l;
-      l.points = {positions[3 * a], positions[3 * a + 1], positions[3 * a + 2],
-                  positions[3 * b], positions[3 * b + 1], positions[3 * b + 2]};
+      l.points = {positions[3 * a] + float(lift.x()), positions[3 * a + 1] + float(lift.y()),
+                  positions[3 * a + 2] + float(lift.z()), positions[3 * b] + float(lift.x()),
+                  positions[3 * b + 1] + float(lift.y()), positions[3 * b + 2] + float(lift.z())};
       l.color = {0.62f, 0.05f, 0.08f};
       l.widthPx = 2.0f;
       lines.push_back(std::move(l));

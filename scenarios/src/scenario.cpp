@@ -1043,6 +1043,7 @@ void readRender(Context& ctx, const TreeNode& n) {
         r.colorMode = *k == 0 ? RenderDef::ColorMode::Tissue : RenderDef::ColorMode::Strain;
   }
   if (r.lights.empty()) {
+    r.lightsDefault = true;
     r.lights.push_back(LightDef{});
     r.lights.back().direction.normalize();
   }

@@ -108,6 +108,11 @@ TEST(Scenario, EveryBuiltinScenarioParses) {
       std::cout << "skipping " << name << ": the mricron-data package is not installed\n";
       continue;
     }
+    if (name == "abdomen-ct.yaml" &&
+        !fs::exists(entry.path().parent_path() / "../../../shared/data/ct-abdomen-totalsegmentator/example_ct.nii.gz")) {
+      std::cout << "skipping " << name << ": ../shared/data is not beside the repository\n";
+      continue;
+    }
     SCOPED_TRACE(name);
     Scenario s;
     try {

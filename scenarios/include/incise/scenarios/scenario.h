@@ -178,6 +178,7 @@ struct RenderDef {
   int everySteps = 1;                ///< a frame every k steps (from every_steps or fps)
   CameraDef camera;
   std::vector<LightDef> lights;      ///< one default light when the file gives none
+  bool lightsDefault = false;        ///< the file gave no lights (the default camera then lights its view)
   Eigen::Vector3d background{0.1, 0.1, 0.12}; ///< linear RGB in [0, 1]
   int samples = 1;                   ///< multisample count, 1..16
   ColorMode colorMode = ColorMode::Tissue;
