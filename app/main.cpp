@@ -15,6 +15,7 @@
 #include "incise/scenarios/mesh_job.h"
 #include "incise/scenarios/runner.h"
 #include "incise/scenarios/scenario.h"
+#include "incise/scenarios/score_class.h"
 #include "incise/scenarios/sweep.h"
 #include "incise/volumes/inspect.h"
 #include "incise/volumes/volume.h"
@@ -182,6 +183,19 @@ int main(int argc, char** argv) {
   merge->add_option("--out", mergeOut, "output directory")->required();
   merge->add_flag("--force", mergeForce, "replace an earlier sweep's folder");
 
+  auto* scoreClass = app.add_subcommand("score-class", "score every trainee's recorded trajectory on one scenario "
+                                                      "(meshed once) and write a class report");
+  incise::scenarios::ClassSpec classSpec;
+  scoreClass->add_option("SCENARIO", classSpec.scenario, "scenario YAML; instruments[0] takes each trajectory")->required();
+  scoreClass->add_option("TRAJECTORY", classSpec.trajectories, "recorded trajectories (.csv, .json) or folders of them")
+      ->required();
+  scoreClass->add_option("--out", classSpec.outDir, "output directory")->required();
+  scoreClass->add_option("--set", classSpec.overrides, "override a key in every run: KEY=VALUE (repeatable)");
+  scoreClass->add_option("--jobs", classSpec.jobs, "runs at once")->capture_default_str();
+  scoreClass->add_option("--threads", classSpec.threads, "worker threads of each run (0: every core)")->capture_default_str();
+  scoreClass->add_flag("--force", classSpec.force, "replace an earlier class folder");
+  scoreClass->add_flag("--quiet", quiet, "no progress line");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -222,6 +236,11 @@ int main(int argc, char** argv) {
     }
     if (*merge)
       return incise::scenarios::mergeSweeps(shardDirs, mergeOut, mergeForce);
+    if (*scoreClass) {
+      classSpec.scenario = scenarioPath(classSpec.scenario);
+      classSpec.progress = !quiet;
+      return incise::scenarios::scoreClass(classSpec);
+    }
     if (*mesh) {
       job.maxVoxels = maxVoxels;
       if (mesh->count("--spacing")) {

@@ -194,6 +194,15 @@ json toJson(const RunReport& r) {
   j["stages"] = stages;
   j["timing"] = toJson(r.timing);
   j["warnings"] = r.warnings;
+  // The first instrument's kinematics under "kinematics" (what criteria name), all of them in a list.
+  if (!r.kinematics.empty()) {
+    j["kinematics"] = toJson(r.kinematics.front());
+    j["kinematics_all"] = nlohmann::json::array();
+    for (const KinematicsSection& k : r.kinematics)
+      j["kinematics_all"].push_back(toJson(k));
+  }
+  if (r.verdict)
+    j["verdict"] = toJson(*r.verdict);
   return j;
 }
 

@@ -10,8 +10,18 @@
 #include "incise/base/base64.h"
 #include "incise/base/format.h"
 #include "incise/scenarios/report.h"
+#include "criteria_html.h"
 
 namespace incise::scenarios {
+
+std::string pngDataUri(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in)
+    return "";
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return "data:image/png;base64," + base64(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
+}
+
 namespace {
 
 /// A number with @p digits significant digits and a unit; a dash when not finite.
@@ -127,14 +137,6 @@ std::string svgPlot(const std::string& title, const std::string& xLabel, const s
   return o.str();
 }
 
-std::string dataUri(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in)
-    return "";
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  return "data:image/png;base64," + base64(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
-}
-
 /// A counter that should stay zero: shown in red with a mark when it did not.
 std::string flag(std::size_t v) {
   return v == 0 ? "0" : "<span class='bad'>&#9888; " + std::to_string(v) + "</span>";
@@ -190,7 +192,7 @@ std::string keyFrameSection(const RunReport& r, const std::string& outDir) {
   for (const KeyFrame& k : r.render->keyFrames) {
     char name[32];
     std::snprintf(name, sizeof name, "frame_%05d.png", k.frame);
-    const std::string uri = dataUri((std::filesystem::path(outDir) / "frames" / name).string());
+    const std::string uri = pngDataUri((std::filesystem::path(outDir) / "frames" / name).string());
     if (uri.empty())
       continue;
     o << "<figure><img alt='" << htmlEscape(k.label) << "' src='" << uri << "'><figcaption>" << htmlEscape(k.label)
@@ -346,7 +348,7 @@ std::string reportHtml(const RunReport& r, const std::string& outDir) {
        ".ran{color:#1b7f3b}.skip{color:#8a909c}ul.warn li{color:#8a4b00}"
        "</style></head><body>";
   o << "<header><h1>" << htmlEscape(r.scenario.name) << "</h1><p>" << htmlEscape(r.scenario.description) << "</p></header><main>";
-  o << headlineCards(r) << keyFrameSection(r, outDir) << plotSection(r) << metricTables(r) << stateTables(r)
+  o << headlineCards(r) << verdictAndKinematicsHtml(r) << keyFrameSection(r, outDir) << plotSection(r) << metricTables(r) << stateTables(r)
     << stageTable(r);
   o << "<p class='muted'>report.json schema " << kReportSchemaVersion << "</p></main></body></html>\n";
   return o.str();

@@ -26,8 +26,10 @@
 #include "incise/engine/simulation.h"
 #include "incise/scenarios/field_view.h"
 #include "incise/scenarios/plan.h"
+#include "incise/scenarios/recorded_trajectory.h"
 #include "incise/volumes/field.h"
 #include "incise/volumes/volume.h"
+#include "kinematics_run.h"
 #include "memory_check.h"
 #include "output_dir.h"
 #include "render_stage.h"
@@ -35,6 +37,26 @@
 namespace fs = std::filesystem;
 
 namespace incise::scenarios {
+
+/// The sampled (cropped, resampled) volume a run meshes and scores on.
+struct Scene {
+  volumes::SampledField field;
+  double cellSize = 1.0; ///< mm
+  Aabb bounds;           ///< the volume's world bounds, mm
+};
+
+/// A scene and its mesh made once; the report sections meshing fills, to start each run's report.
+struct SharedScene {
+  Scene scene;
+  std::optional<engine::TissueMap> map; ///< taken by the run that uses it
+  RunReport prefix;                     ///< volume, warnings, stage times and initial mass
+  std::vector<Stage> done;              ///< the stages preparing it ran
+  double ms = 0;
+};
+
+void SharedSceneDeleter::operator()(SharedScene* scene) const { delete scene; }
+double sharedSceneMs(const SharedScene& scene) { return scene.ms; }
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -84,11 +106,6 @@ struct Executed {
 
 // ---- scene: read, crop, classify, mesh ------------------------------------------------------
 
-struct Scene {
-  volumes::SampledField field;
-  double cellSize = 1.0; ///< mm
-};
-
 Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report, Executed& done) {
   auto t0 = Clock::now();
   volumes::ReadOptions ro;
@@ -109,6 +126,9 @@ Scene prepareScene(const Scenario& sc, const StagePlan& plan, RunReport& report,
   else
     done.mark(Stage::Crop);
   Scene scene;
+  const volumes::WorldBox wb = volumes::worldBounds(volume);
+  scene.bounds.min = Eigen::Vector3d(wb.min[0], wb.min[1], wb.min[2]);
+  scene.bounds.max = Eigen::Vector3d(wb.max[0], wb.max[1], wb.max[2]);
   scene.field = volumes::sampleField(volume, fo);
   scene.cellSize = scene.field.cellSize();
   checkIsoInRange(sc, scene.field.values, scene.field.dims);
@@ -739,6 +759,47 @@ RunReport startReport(const Scenario& sc) {
 
 } // namespace
 
+namespace {
+
+SharedScenePtr prepareShared(const Scenario& sc, const StagePlan& plan, bool checkMemory) {
+  const auto t0 = Clock::now();
+  SharedScenePtr s(new SharedScene);
+  Executed done;
+  s->scene = prepareScene(sc, plan, s->prefix, done);
+  if (checkMemory) checkSceneFits(sc, s->scene);
+  s->map = meshScene(sc, s->scene, s->prefix, done);
+  s->done.assign(done.stages.begin(), done.stages.end());
+  s->ms = msSince(t0);
+  return s;
+}
+
+/// Starts @p report from the shared scene's sections; throws when its mesh was taken.
+const Scene& adoptShared(const Scenario& sc, const SharedScene& s, RunReport& report, Executed& done) {
+  if (!s.map)
+    throw std::logic_error("runScenario: the shared scene's mesh was already used by another run");
+  report.volume = s.prefix.volume;
+  report.topology.massInitialG = s.prefix.topology.massInitialG;
+  for (const auto& [stage, ms] : s.prefix.timing.stageMs)
+    report.timing.stageMs[stage] = ms;
+  report.warnings.insert(report.warnings.end(), s.prefix.warnings.begin(), s.prefix.warnings.end());
+  for (Stage st : s.done)
+    done.mark(st);
+  for (const Instrument& ins : sc.instruments)
+    if (!ins.recordedFile.empty())
+      for (const std::string& w : posesOutside(ins.trajectory, ins.recordedRows, ins.recordedFile,
+                                                        s.scene.bounds.inflated(ins.bladeLengthMm)))
+        report.warnings.push_back(w);
+  return s.scene;
+}
+
+} // namespace
+
+SharedScenePtr prepareSharedScene(const Scenario& sc) {
+  if (sc.volume.crop == VolumeDef::Crop::Auto)
+    throw std::logic_error("prepareSharedScene: the crop depends on the instruments; set a crop box first");
+  return prepareShared(sc, makePlan(sc), true);
+}
+
 RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   const auto wall0 = Clock::now();
   OutputDir out(options.outDir, options.force);
@@ -753,9 +814,15 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   RunReport report = startReport(sc);
   report.timing.threads = threads;
 
-  const Scene scene = prepareScene(sc, plan, report, done);
-  if (!options.ignoreMemoryEstimate) checkSceneFits(sc, scene);
-  std::unique_ptr<engine::Simulation> sim = makeSimulation(sc, plan, meshScene(sc, scene, report, done), report);
+  SharedScenePtr own;
+  SharedScene* shared = options.scene;
+  if (!shared) {
+    own = prepareShared(sc, plan, !options.ignoreMemoryEstimate);
+    shared = own.get();
+  }
+  const Scene& scene = adoptShared(sc, *shared, report, done);
+  std::unique_ptr<engine::Simulation> sim = makeSimulation(sc, plan, std::move(*shared->map), report);
+  shared->map.reset();
   std::unique_ptr<RenderStage> renderer;
   if (plan.runs(Stage::Render)) {
     fs::create_directories(out.staging() / "frames");
@@ -769,6 +836,7 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
 
   const engine::SurfaceMesh surface = sim->map().boundary();
   scoreCut(sc, *sim, scene, surface, loop, report);
+  report.kinematics = measureInstruments(sc, surface, scene.field, double(report.completeness.stepsDone) * sc.simulation.dt);
   done.mark(Stage::Score);
   const auto w0 = Clock::now();
   const engine::SurfaceMesh final = deformedSurface(*sim, surface);
@@ -784,6 +852,8 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   report.stages = executedStages(plan, done);
   report.timing.wallS = std::chrono::duration<double>(Clock::now() - wall0).count();
 
+  if (!sc.criteria.empty())
+    report.verdict = evaluateCriteria(sc.criteria, toJson(report));
   const nlohmann::json json = toJson(report);
   writeFileAtomically(out.staging() / "report.json", [&](std::ostream& o) { o << json.dump(2) << '\n'; });
   if (sc.report.html)

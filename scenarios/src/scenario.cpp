@@ -16,6 +16,8 @@
 
 #include "incise/base/error.h"
 #include "incise/base/format.h"
+#include "criteria_section.h"
+#include "recorded_section.h"
 #include "scenario_tree.h"
 
 namespace incise::scenarios {
@@ -730,12 +732,16 @@ void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
     }
   }
 
-  const TreeNode* traj = c.required(n, "trajectory", path, "give trajectory: {keyframes: [{t, tip, direction, normal}]}");
+  const TreeNode* traj = c.required(n, "trajectory", path, "give trajectory: {keyframes: [{t, tip, direction, normal}]} or {file: recording.csv}");
   const std::string tp = join(path, "trajectory");
   Interpolation mode = Interpolation::Linear;
   std::vector<Keyframe> frames;
-  if (traj && c.isMap(*traj, tp)) {
-    c.checkKeys(*traj, tp, {"interpolation", "keyframes"});
+  const bool recorded = traj && traj->kind == Kind::Map && traj->find("file");
+  if (recorded) {
+    c.checkKeys(*traj, tp, detail::recordedTrajectoryKeys());
+    ok = ok && detail::readRecordedSection(*traj, tp, ctx.s.baseDir, edge, inst, c.errors, c.warnings);
+  } else if (traj && c.isMap(*traj, tp)) {
+    c.checkKeys(*traj, tp, {"interpolation", "keyframes", "file"});
     if (const TreeNode* i = traj->find("interpolation"))
       if (auto k = c.choice(*i, join(tp, "interpolation"), {"linear", "smooth"}))
         mode = *k == 0 ? Interpolation::Linear : Interpolation::Smooth;
@@ -793,7 +799,11 @@ void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
   } else {
     ok = false;
   }
-  if (ok && !frames.empty()) {
+  if (ok && recorded) {
+    if (inst.trajectory.endTime() > ctx.s.simulation.duration + 1e-9)
+      c.warn(*traj->find("file"), tp + " ends at " + fmt(inst.trajectory.endTime()) + " s, after the simulation's " +
+                                      fmt(ctx.s.simulation.duration) + " s; the rest is not run (raise simulation.duration)");
+  } else if (ok && !frames.empty()) {
     try {
       inst.trajectory = Trajectory(frames, mode, edge);
     } catch (const std::invalid_argument& e) {
@@ -1062,7 +1072,7 @@ Scenario validate(const TreeNode& root, const std::string& displayName, const st
     c.error(root, "the scenario is empty; expected a map with volume, tissues and instruments");
   } else if (c.isMap(root, "the scenario", "a map with volume, tissues and instruments")) {
     c.checkKeys(root, "", {"name", "description", "volume", "tissues", "simulation", "instruments", "target",
-                           "cut", "render", "report"});
+                           "cut", "render", "report", "criteria"});
     if (const TreeNode* n = root.find("name"))
       if (auto v = c.string(*n, "name"))
         s.name = *v;
@@ -1095,6 +1105,8 @@ Scenario validate(const TreeNode& root, const std::string& displayName, const st
       readRender(ctx, *n);
     if (const TreeNode* n = root.find("report"))
       readReport(ctx, *n);
+    if (const TreeNode* n = root.find("criteria"))
+      detail::readCriteriaSection(*n, s.criteria, c.errors);
   }
 
   if (!c.errors.empty()) {

@@ -1,6 +1,7 @@
 incise_add_test(NAME scoring_test SOURCES scoring_test.cpp LIBS incise_scenarios)
 incise_add_test(NAME scenario_test SOURCES scenario_test.cpp LIBS incise_scenarios)
 incise_add_test(NAME trajectory_test SOURCES trajectory_test.cpp LIBS incise_scenarios)
+incise_add_test(NAME recorded_trajectory_test SOURCES recorded_trajectory_test.cpp LIBS incise_scenarios)
 incise_add_test(NAME field_view_test SOURCES field_view_test.cpp LIBS incise_scenarios)
 if(INCISE_WITH_RENDER)
   incise_add_test(NAME runner_render_test SOURCES runner_render_test.cpp LIBS incise_scenarios)

@@ -13,6 +13,8 @@
 #include <nlohmann/json.hpp>
 
 #include "incise/engine/solver.h"
+#include "incise/scenarios/criteria.h"
+#include "incise/scenarios/kinematics.h"
 #include "incise/scenarios/scoring.h"
 
 namespace incise::scenarios {
@@ -154,6 +156,8 @@ struct RunReport {
   std::vector<StageRecord> stages;           ///< the plan as executed
   TimingSection timing;
   std::vector<std::string> warnings;
+  std::vector<KinematicsSection> kinematics; ///< one per instrument, in scenario order
+  std::optional<Verdict> verdict;            ///< with criteria in the scenario
 };
 
 /// The score formula as the report states it.

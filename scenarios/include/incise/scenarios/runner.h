@@ -15,12 +15,31 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
 
 #include "incise/scenarios/report.h"
 #include "incise/scenarios/scenario.h"
 
 namespace incise::scenarios {
+
+/// A scene read, sampled and meshed once, for runs of one scenario that differ only in their
+/// instruments (`incise score-class`: every trainee on the same mesh). Made by
+/// prepareSharedScene; a run given one takes its mesh, so each is used by one run (a process
+/// that forks after preparing it gives every child its own copy).
+struct SharedScene;
+struct SharedSceneDeleter {
+  void operator()(SharedScene* scene) const;
+};
+using SharedScenePtr = std::unique_ptr<SharedScene, SharedSceneDeleter>;
+
+/// Reads, crops, samples and meshes @p scenario's scene as a run would. The crop must not
+/// depend on the instruments (volume.crop a box or none), or runs with other instruments would
+/// need another mesh. Throws InputError as runScenario does.
+SharedScenePtr prepareSharedScene(const Scenario& scenario);
+
+/// Milliseconds prepareSharedScene took (read, classify and mesh).
+double sharedSceneMs(const SharedScene& scene);
 
 struct RunOptions {
   std::string outDir;   ///< output directory (created)
@@ -29,6 +48,7 @@ struct RunOptions {
   bool progress = true; ///< show progress on a terminal (never when CI is set or not a TTY)
   bool writeState = false; ///< also write state/ (what a sweep compares runs by)
   bool ignoreMemoryEstimate = false; ///< run even when the scene's estimated memory exceeds what is available
+  SharedScene* scene = nullptr; ///< set: the run uses this scene and takes its mesh instead of meshing its own
 };
 
 /// What a run ended with.

@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 
 #include "incise/engine/body.h"
+#include "incise/scenarios/criteria.h"
 #include "incise/scenarios/trajectory.h"
 
 namespace incise::volumes {
@@ -97,6 +98,8 @@ struct Instrument {
   std::string type = "scalpel";  ///< only "scalpel" so far
   double bladeLengthMm = 20.0;   ///< mm, cutting-edge length (> 0)
   Trajectory trajectory;         ///< keyframes, interpolation and edge
+  std::string recordedFile;      ///< a recorded trajectory's file as written ("" for keyframes)
+  std::vector<std::size_t> recordedRows; ///< the file row of each keyframe of a recorded trajectory
 };
 
 /// The planned incision the trainee is scored against.
@@ -191,6 +194,7 @@ struct Scenario {
   CutDef cut;
   std::optional<RenderDef> render;
   ReportDef report;
+  std::vector<Criterion> criteria; ///< pass criteria (empty: no verdict)
   std::vector<std::string> warnings; ///< non-fatal findings, "file:line:col: message"
 
   bool hasPhysics() const { return simulation.physics.has_value(); }
