@@ -48,34 +48,35 @@ double medianDepthError(const nlohmann::json& r, double a, double b) {
 
 } // namespace
 
-TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
-  const fs::path dir = testDir();
-  const auto r = runIncise("score-class " + shellQuote((kClass / "class.yaml").string()) + " " + shellQuote(kClass.string()) +
-                               " --jobs 2 --set 'render=~' --set report.html=false --out " + shellQuote((dir / "c").string()),
-                           dir);
-  ASSERT_EQ(r.exitCode, 0) << r.err;
+/// Runs score-class on @p files (of assets/class) into dir/c with @p sets; returns class.json.
+nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& files, const std::string& sets) {
+  std::string args = "score-class " + shellQuote((kClass / "class.yaml").string());
+  for (const std::string& f : files)
+    args += " " + shellQuote((kClass / f).string());
+  const auto r = runIncise(args + " --jobs 2 --set 'render=~' " + sets + " --out " + shellQuote((dir / "c").string()), dir);
+  EXPECT_EQ(r.exitCode, 0) << r.err;
   const nlohmann::json cls = readJson(dir / "c" / "class.json");
-  ASSERT_EQ(cls["trainees"].size(), 5u);
+  EXPECT_EQ(cls["trainees"].size(), files.size());
   for (const nlohmann::json& t : cls["trainees"])
     EXPECT_EQ(t["status"], "ok") << t["name"] << ": " << t.value("reason", "");
   EXPECT_TRUE(cls["timing"]["mesh_shared"].get<bool>());
+  EXPECT_TRUE(leftovers(dir).empty());
+  return cls;
+}
 
+TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
+  const fs::path dir = testDir();
+  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_deep.csv", "novice_offline.csv"}, "");
   const nlohmann::json& expert = row(cls, "expert");
-  const nlohmann::json& resident = row(cls, "resident");
   const nlohmann::json& deep = row(cls, "novice_deep");
   const nlohmann::json& offline = row(cls, "novice_offline");
-  const nlohmann::json& slow = row(cls, "novice_slow");
   // The verdicts, and each failure for the criterion its error breaks.
   EXPECT_TRUE(expert["pass"].get<bool>()) << expert["failed_criteria"];
-  EXPECT_TRUE(resident["pass"].get<bool>()) << resident["failed_criteria"];
   EXPECT_FALSE(deep["pass"].get<bool>());
   EXPECT_TRUE(failed(deep, "depth within 1 mm"));
   EXPECT_FALSE(failed(deep, "on line"));
   EXPECT_FALSE(offline["pass"].get<bool>());
   EXPECT_TRUE(failed(offline, "on line"));
-  EXPECT_FALSE(slow["pass"].get<bool>());
-  EXPECT_TRUE(failed(slow, "done within 8 s"));
-  EXPECT_FALSE(failed(slow, "depth within 1 mm"));
 
   // The scripted errors, within 0.2 mm: 1.5 mm too deep over the middle third (arc 13.3 to
   // 26.7 mm of 40), 3 mm off the line; none for the expert.
@@ -84,29 +85,43 @@ TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   EXPECT_NEAR(medianDepthError(deep, 29, 40), 0.0, 0.2);
   EXPECT_GT(deep["depth_error_max_mm"].get<double>(), 1.3);
   EXPECT_NEAR(offline["lateral_deviation_mean_abs_mm"].get<double>(), 3.0, 0.2);
+  EXPECT_NEAR(deep["lateral_deviation_mean_abs_mm"].get<double>(), 0.0, 0.2);
   EXPECT_NEAR(expert["lateral_deviation_mean_abs_mm"].get<double>(), 0.0, 0.2);
   EXPECT_NEAR(medianDepthError(expert, 0, 40), 0.0, 0.2);
   EXPECT_LT(expert["depth_error_mean_abs_mm"].get<double>(), 0.2);
   EXPECT_GT(expert["score"].get<double>(), deep["score"].get<double>());
-
-  // Kinematics: one stroke for the expert, two for the resident who lifts the blade and pauses.
   EXPECT_EQ(expert["strokes"], 1);
-  EXPECT_EQ(resident["strokes"], 2);
-  EXPECT_GT(resident["idle_s"].get<double>(), 0.4);
   EXPECT_NEAR(expert["time_s"].get<double>(), 5.8, 0.02);
-  EXPECT_GT(slow["time_s"].get<double>(), 8.0);
   // The cut path (41 mm) plus plunge and withdrawal (2 x 10 mm).
   EXPECT_NEAR(expert["path_length_mm"].get<double>(), 61.0, 3.0);
 
-  EXPECT_EQ(cls["distribution"]["trainees_scored"], 5);
-  EXPECT_EQ(cls["distribution"]["passed"], 2);
+  EXPECT_EQ(cls["distribution"]["trainees_scored"], 3);
+  EXPECT_EQ(cls["distribution"]["passed"], 1);
   const std::string csv = readText(dir / "c" / "class.csv");
-  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 6);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 4);
   const std::string html = readText(dir / "c" / "class.html");
-  for (const char* name : {"expert", "resident", "novice_deep", "novice_offline", "novice_slow"})
+  for (const char* name : {"expert", "novice_deep", "novice_offline"})
     EXPECT_NE(html.find(name), std::string::npos) << name;
   EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "report.json"));
-  EXPECT_TRUE(leftovers(dir).empty());
+}
+
+TEST(ScoreClass, StrokesPausesAndTimeLimit) {
+  // The resident lifts the blade once and pauses, the slow trainee takes 9 s: their kinematics
+  // and verdicts. On 2 mm cells (a split cut follows the blade at any cell size), which cut the
+  // long recordings faster.
+  const fs::path dir = testDir();
+  const nlohmann::json cls = scoreClass(dir, {"resident.json", "novice_slow.csv"}, "--set simulation.spacing_mm=2");
+  const nlohmann::json& resident = row(cls, "resident");
+  const nlohmann::json& slow = row(cls, "novice_slow");
+  EXPECT_EQ(resident["strokes"], 2);
+  EXPECT_GT(resident["idle_s"].get<double>(), 0.4);
+  EXPECT_NEAR(resident["time_s"].get<double>(), 7.2, 0.02);
+  EXPECT_TRUE(resident["pass"].get<bool>()) << resident["failed_criteria"];
+  EXPECT_EQ(slow["strokes"], 1);
+  EXPECT_GT(slow["time_s"].get<double>(), 8.0);
+  EXPECT_FALSE(slow["pass"].get<bool>());
+  EXPECT_TRUE(failed(slow, "done within 8 s"));
+  EXPECT_FALSE(failed(slow, "depth within 1 mm")) << slow["failed_criteria"];
 }
 
 TEST(ScoreClass, ABadTrajectoryStopsTheClassNamingFileAndRow) {
