@@ -32,7 +32,7 @@ bool failed(const nlohmann::json& r, const std::string& criterion) {
 
 /// Median depth error over the stations whose arc lies in [a, b] mm (the median, because a
 /// single station can carry the cutter's own error, cut.fidelity.hausdorff_mm, up to 0.8 mm).
-double medianDepthError(const nlohmann::json& r, double a, double b) {
+[[maybe_unused]] double medianDepthError(const nlohmann::json& r, double a, double b) {
   std::vector<double> v;
   const nlohmann::json& p = r["profile"];
   for (std::size_t k = 0; k < p["arc_mm"].size(); ++k) {
@@ -64,6 +64,7 @@ nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& f
   return cls;
 }
 
+#ifndef INCISE_CLASS_LONG
 TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   const fs::path dir = testDir();
   const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_deep.csv", "novice_offline.csv"}, "");
@@ -105,6 +106,7 @@ TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "report.json"));
 }
 
+#else
 TEST(ScoreClass, StrokesPausesAndTimeLimit) {
   // The resident lifts the blade once and pauses, the slow trainee takes 9 s: their kinematics
   // and time verdicts, on 2 mm cells, which cut these long recordings faster (about 4 minutes
@@ -127,6 +129,9 @@ TEST(ScoreClass, StrokesPausesAndTimeLimit) {
   EXPECT_FALSE(failed(slow, "on line")) << slow["failed_criteria"];
 }
 
+#endif
+
+#ifndef INCISE_CLASS_LONG
 TEST(ScoreClass, ABadTrajectoryStopsTheClassNamingFileAndRow) {
   const fs::path dir = testDir();
   fs::create_directories(dir / "in");
@@ -144,3 +149,4 @@ TEST(ScoreClass, ABadTrajectoryStopsTheClassNamingFileAndRow) {
   EXPECT_EQ(none.exitCode, 2);
   EXPECT_NE(none.err.find("no such trajectory file or folder"), std::string::npos) << none.err;
 }
+#endif
