@@ -26,7 +26,7 @@ std::string slab(const std::string& volumeExtra, const std::string& physicsExtra
          "tissues:\n"
          "  - name: tissue\n"
          "    iso: 500\n"
-         "    material: {stiffness: 0.5}\n"
+         "    material: {youngs_modulus_kpa: 30}\n"
          "simulation:\n"
          "  spacing_mm: 2\n"
          "  dt: 0.01\n"
@@ -147,8 +147,8 @@ TEST(SceneConditions, AWoundUnderPrestrainGapes) {
                           "        - {t: 0, tip: [-10, 0, 0], direction: [0, 0, -1], normal: [0, 1, 0]}\n"
                           "        - {t: 0.5, tip: [10, 0, 0]}\n"
                           "target: {path: [[-10, 0, 5], [10, 0, 5]], depth_mm: 5}\n");
-  const std::string material = "material: {stiffness: 0.5}";
-  yaml.replace(yaml.find(material), material.size(), "material: {stiffness: 0.5, prestrain: 0.2}");
+  const std::string material = "material: {youngs_modulus_kpa: 30}";
+  yaml.replace(yaml.find(material), material.size(), "material: {youngs_modulus_kpa: 30, prestrain: 0.2}");
   const RunResult r = run(yaml, "wound", {"simulation.steps=70"});
   ASSERT_EQ(r.exitCode, 0);
   ASSERT_TRUE(r.report.wound.has_value());
