@@ -67,17 +67,15 @@ nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& f
 #ifndef INCISE_CLASS_LONG
 TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   const fs::path dir = testDir();
-  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_deep.csv", "novice_offline.csv"}, "");
+  // novice_offline runs in the long test: its recorded cut is slow in the cutter.
+  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_deep.csv"}, "");
   const nlohmann::json& expert = row(cls, "expert");
   const nlohmann::json& deep = row(cls, "novice_deep");
-  const nlohmann::json& offline = row(cls, "novice_offline");
   // The verdicts, and each failure for the criterion its error breaks.
   EXPECT_TRUE(expert["pass"].get<bool>()) << expert["failed_criteria"];
   EXPECT_FALSE(deep["pass"].get<bool>());
   EXPECT_TRUE(failed(deep, "depth within 1 mm"));
   EXPECT_FALSE(failed(deep, "on line"));
-  EXPECT_FALSE(offline["pass"].get<bool>());
-  EXPECT_TRUE(failed(offline, "on line"));
 
   // The scripted errors, within 0.2 mm: 1.5 mm too deep over the middle third (arc 13.3 to
   // 26.7 mm of 40), 3 mm off the line; none for the expert.
@@ -85,7 +83,6 @@ TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   EXPECT_NEAR(medianDepthError(deep, 0, 11), 0.0, 0.2);
   EXPECT_NEAR(medianDepthError(deep, 29, 40), 0.0, 0.2);
   EXPECT_GT(deep["depth_error_max_mm"].get<double>(), 1.3);
-  EXPECT_NEAR(offline["lateral_deviation_mean_abs_mm"].get<double>(), 3.0, 0.2);
   EXPECT_NEAR(deep["lateral_deviation_mean_abs_mm"].get<double>(), 0.0, 0.2);
   EXPECT_NEAR(expert["lateral_deviation_mean_abs_mm"].get<double>(), 0.0, 0.2);
   EXPECT_NEAR(medianDepthError(expert, 0, 40), 0.0, 0.2);
@@ -96,17 +93,26 @@ TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   // The cut path (41 mm) plus plunge and withdrawal (2 x 10 mm).
   EXPECT_NEAR(expert["path_length_mm"].get<double>(), 61.0, 3.0);
 
-  EXPECT_EQ(cls["distribution"]["trainees_scored"], 3);
+  EXPECT_EQ(cls["distribution"]["trainees_scored"], 2);
   EXPECT_EQ(cls["distribution"]["passed"], 1);
   const std::string csv = readText(dir / "c" / "class.csv");
-  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 4);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
   const std::string html = readText(dir / "c" / "class.html");
-  for (const char* name : {"expert", "novice_deep", "novice_offline"})
+  for (const char* name : {"expert", "novice_deep"})
     EXPECT_NE(html.find(name), std::string::npos) << name;
   EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "report.json"));
 }
 
 #else
+TEST(ScoreClass, AnOfflineTraineeFailsTheOnLineCriterion) {
+  const fs::path dir = testDir();
+  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_offline.csv"}, "");
+  const nlohmann::json& offline = row(cls, "novice_offline");
+  EXPECT_FALSE(offline["pass"].get<bool>());
+  EXPECT_TRUE(failed(offline, "on line"));
+  EXPECT_NEAR(offline["lateral_deviation_mean_abs_mm"].get<double>(), 3.0, 0.2);
+}
+
 TEST(ScoreClass, StrokesPausesAndTimeLimit) {
   // The resident lifts the blade once and pauses, the slow trainee takes 9 s: their kinematics
   // and time verdicts, on 2 mm cells, which cut these long recordings faster (about 4 minutes
