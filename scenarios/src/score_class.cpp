@@ -125,7 +125,7 @@ std::vector<Trainee> parseTrainees(const ClassSpec& spec, const std::vector<std:
 
 /// Runs every trainee, up to @p jobs at once; fills each outcome's exit code and times.
 void runAll(const std::vector<Trainee>& trainees, const fs::path& dir, SharedScene* scene, const ClassSpec& spec,
-            std::vector<RunOutcome>& outcomes) {
+            std::vector<TraineeOutcome>& outcomes) {
   struct Running {
     std::size_t index;
     Clock::time_point start;
@@ -155,7 +155,7 @@ void runAll(const std::vector<Trainee>& trainees, const fs::path& dir, SharedSce
     const auto it = running.find(pid);
     if (it == running.end())
       continue;
-    RunOutcome& o = outcomes[it->second.index];
+    TraineeOutcome& o = outcomes[it->second.index];
     o.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     o.wallS = std::chrono::duration<double>(Clock::now() - it->second.start).count();
     o.cpuS = double(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) + 1e-6 * double(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec);
@@ -241,7 +241,7 @@ int scoreClass(const ClassSpec& spec) {
   // A forked child gets a copy of the mesh, but only the forking thread: end the pool's
   // workers first. If they cannot be ended, every child meshes its own scene.
   const bool shared = tbb::finalize(pool, std::nothrow);
-  std::vector<RunOutcome> outcomes(trainees.size());
+  std::vector<TraineeOutcome> outcomes(trainees.size());
   runAll(trainees, runs, shared ? scene.get() : nullptr, spec, outcomes);
   if (gClassStop)
     return 128 + int(gClassStop);

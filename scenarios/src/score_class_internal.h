@@ -8,7 +8,7 @@
 namespace incise::scenarios {
 
 /// How one trainee's run ended.
-struct RunOutcome {
+struct TraineeOutcome {
   int exitCode = -1;   ///< the run's exit code (-1: not run)
   double wallS = 0;    ///< s
   double cpuS = 0;     ///< user + system, s
@@ -18,7 +18,7 @@ struct RunOutcome {
 struct ClassRun {
   std::string scenario;
   std::vector<std::string> names, files;
-  std::vector<RunOutcome> outcomes;
+  std::vector<TraineeOutcome> outcomes;
   double meshMs = 0;      ///< reading and meshing the shared scene, ms
   bool meshShared = true; ///< false: each run meshed its own scene
   int jobs = 1;
