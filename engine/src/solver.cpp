@@ -554,23 +554,14 @@ void Solver::setPinned(const std::vector<std::uint32_t>& particles) {
   for (std::uint32_t p : ids) flag[p] = 1;
   const double elasticBefore = elasticEnergy();
   pinnedFlag_.swap(flag);
-  updateFitMasses(flag);
-  // Pinned particles carry no elastic energy: re-base so the drift does not jump.
+  // The fits (and fit masses) do not depend on pins; re-base the energy at the new fit so
+  // the drift does not jump.
   fitClusters();
   counters_.elasticEnergy = elasticEnergy();
   energy0_ += counters_.elasticEnergy - elasticBefore;
   pinned_ = particles; // the caller's order: targets come in it
   pinTarget_.resize(pinned_.size());
   for (std::size_t k = 0; k < pinned_.size(); ++k) pinTarget_[k] = x_[pinned_[k]];
-}
-
-void Solver::updateFitMasses(const std::vector<std::uint8_t>& previousPinned) {
-  // Pins are boundary conditions of the energy: a pinned particle keeps its mass in the
-  // fits (the implicit step converges to the pinned answer without weighting pins up).
-  (void)previousPinned;
-  const std::size_t np = body_->particleCount();
-  fitMass_.resize(np);
-  for (std::size_t p = 0; p < np; ++p) fitMass_[p] = fitMassOf(body_->masses[p]);
 }
 
 void Solver::setPinnedTargets(const std::vector<Eigen::Vector3d>& targets) {

@@ -340,7 +340,6 @@ private:
   /// StabilityCounters::elasticEnergy of the current positions against the last fit's goals.
   double elasticEnergy() const;
   void computeDerived();
-  void updateFitMasses(const std::vector<std::uint8_t>& previousPinned);
 
   void countNewMlsClamps(const std::vector<std::uint32_t>* rows);
   // applyTopologyChange's parts, in order (solver_topology.cpp)
