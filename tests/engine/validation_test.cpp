@@ -152,15 +152,19 @@ double compressionForce(double strain, double poisson, double modulus) {
   return f; // the body pushes the top plate up
 }
 
-TEST(Validation, CompressionForceMatchesTheModulus) {
+// One test per strain, so that they run side by side (each is a few hundred steps of a
+// converged solve; under AddressSanitizer all three in one test took most of its timeout).
+void expectCompressionForce(double strain) {
   const double modulus = 15e3, area = 100.0;
-  for (double strain : {0.05, 0.125, 0.18}) {
-    const double f = compressionForce(strain, 0.0, modulus), expected = modulus * strain * area;
-    std::cout << "[compression] strain " << strain << ": plate force " << f * 1e-6 << " N, E eps A "
-              << expected * 1e-6 << " N\n";
-    EXPECT_NEAR(f, expected, 0.15 * expected) << "strain " << strain;
-  }
+  const double f = compressionForce(strain, 0.0, modulus), expected = modulus * strain * area;
+  std::cout << "[compression] strain " << strain << ": plate force " << f * 1e-6 << " N, E eps A "
+            << expected * 1e-6 << " N\n";
+  EXPECT_NEAR(f, expected, 0.15 * expected) << "strain " << strain;
 }
+
+TEST(Validation, CompressionForceMatchesTheModulusAt5Percent) { expectCompressionForce(0.05); }
+TEST(Validation, CompressionForceMatchesTheModulusAt12Point5Percent) { expectCompressionForce(0.125); }
+TEST(Validation, CompressionForceMatchesTheModulusAt18Percent) { expectCompressionForce(0.18); }
 
 }  // namespace
 }  // namespace incise::engine
