@@ -107,6 +107,9 @@ bool pickCutPoints(const std::vector<int>& seq, const std::vector<int>& across, 
 
 } // namespace
 
+/// Cells below this volume (in units of the lattice cell's) are not split again.
+constexpr double kSliverVolume = 1e-4;
+
 struct Cutter::Impl {
   TissueMap::Impl& m;
   gm::LCC& lcc;
@@ -1374,6 +1377,17 @@ struct Cutter::Impl {
       for (std::uint32_t c : candidates) {
         if (!m.cellAlive[c])
           continue;
+        if (std::abs(m.cellVolume[c]) < kSliverVolume * h * h * h) {
+          // A sliver left by earlier splits: splitting it again only makes thinner ones (a
+          // sheet that folds back over it, or round-off, crosses it at every step), so it is
+          // cut along its faces instead.
+          const std::size_t before = change.dissociatedFaces;
+          snapCell(c, change, touched);
+          change.sliverCells += change.dissociatedFaces > before;
+          refresh(touched, change);
+          touched.clear();
+          continue;
+        }
         const CellState s = trySplitPasses(c, change, touched);
         for (std::uint32_t part : waitingParts)
           pending.insert(part);

@@ -155,6 +155,7 @@ json toJson(const RunReport& r) {
               {"split_cells", c.splitCells},
               {"dissociated_faces", c.dissociatedFaces},
               {"unsupported_cells", c.unsupportedCells},
+              {"sliver_cells", c.sliverCells},
               {"achieved_area_mm2", c.achievedAreaMm2},
               {"swept_area_in_tissue_mm2", c.sweptAreaInTissueMm2}};
   if (c.fidelity) {

@@ -493,6 +493,7 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
     report.cut.splitCells += r.cut.splitCells;
     report.cut.dissociatedFaces += r.cut.dissociatedFaces;
     report.cut.unsupportedCells += r.cut.skippedCells;
+    report.cut.sliverCells += r.cut.sliverCells;
     if (r.touchedTissue && out.firstContact < 0)
       out.firstContact = tb;
     if (r.cut.topologyChanged()) {

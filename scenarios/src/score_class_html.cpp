@@ -154,6 +154,9 @@ std::string classHtml(const json& cls, const std::filesystem::path& dir) {
     const std::string uri = keyFrame(dir / "trainees" / name);
     if (!uri.empty())
       o << "<img alt='final cut of " << htmlEscape(name) << "' src='" << uri << "'>";
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(dir / "trainees" / name / "frames" / "video.mp4", ec))
+      o << "<a href='trainees/" << htmlEscape(name) << "/frames/video.mp4'>video</a>";
     if (r.contains("profile")) {
       const json& p = r["profile"];
       o << sparkline("depth error along the incision", p["arc_mm"], p["depth_error_mm"], "mm")

@@ -8,13 +8,7 @@ add_dependencies(app_test incise)
 # anything else loading EGL in the same process would spoil.
 incise_add_test(NAME app_no_egl_test SOURCES no_egl_run_test.cpp LIBS incise_scenarios)
 
-# `incise score-class` on the built-in class (assets/class): three trainees, about half a minute.
+# `incise score-class` on the built-in class (assets/class): the five trainees, about half a minute.
 incise_add_test(NAME score_class_test SOURCES score_class_test.cpp LIBS incise_base nlohmann_json::nlohmann_json)
 target_compile_definitions(score_class_test PRIVATE INCISE_BIN="$<TARGET_FILE:incise>" INCISE_ASSETS="${PROJECT_SOURCE_DIR}/assets")
 add_dependencies(score_class_test incise)
-
-# The resident and the slow trainee (long recordings, a second stroke and a pause): over ten
-# minutes on two loaded cores, so under their own label.
-incise_add_test(NAME score_class_long_test SOURCES score_class_test.cpp LIBS incise_base nlohmann_json::nlohmann_json LABELS class)
-target_compile_definitions(score_class_long_test PRIVATE INCISE_CLASS_LONG=1 INCISE_BIN="$<TARGET_FILE:incise>" INCISE_ASSETS="${PROJECT_SOURCE_DIR}/assets")
-add_dependencies(score_class_long_test incise)

@@ -48,12 +48,13 @@ bool failed(const nlohmann::json& r, const std::string& criterion) {
 
 } // namespace
 
-/// Runs score-class on @p files (of assets/class) into dir/c with @p sets; returns class.json.
+/// Runs score-class on @p files (of assets/class) into dir/c with @p sets (no frames unless
+/// @p sets gives a render section back); returns class.json.
 nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& files, const std::string& sets) {
   std::string args = "score-class " + shellQuote((kClass / "class.yaml").string());
   for (const std::string& f : files)
     args += " " + shellQuote((kClass / f).string());
-  const auto r = runIncise(args + " --jobs 2 --set 'render=~' " + sets + " --out " + shellQuote((dir / "c").string()), dir);
+  const auto r = runIncise(args + " --jobs 2 " + (sets.empty() ? "--set 'render=~'" : sets) + " --out " + shellQuote((dir / "c").string()), dir);
   EXPECT_EQ(r.exitCode, 0) << r.err;
   const nlohmann::json cls = readJson(dir / "c" / "class.json");
   EXPECT_EQ(cls["trainees"].size(), files.size());
@@ -64,18 +65,19 @@ nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& f
   return cls;
 }
 
-#ifndef INCISE_CLASS_LONG
 TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   const fs::path dir = testDir();
-  // novice_offline runs in the long test: its recorded cut is slow in the cutter.
-  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_deep.csv"}, "");
+  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_deep.csv", "novice_offline.csv"}, "");
   const nlohmann::json& expert = row(cls, "expert");
   const nlohmann::json& deep = row(cls, "novice_deep");
+  const nlohmann::json& offline = row(cls, "novice_offline");
   // The verdicts, and each failure for the criterion its error breaks.
   EXPECT_TRUE(expert["pass"].get<bool>()) << expert["failed_criteria"];
   EXPECT_FALSE(deep["pass"].get<bool>());
   EXPECT_TRUE(failed(deep, "depth within 1 mm"));
   EXPECT_FALSE(failed(deep, "on line"));
+  EXPECT_FALSE(offline["pass"].get<bool>());
+  EXPECT_TRUE(failed(offline, "on line"));
 
   // The scripted errors, within 0.2 mm: 1.5 mm too deep over the middle third (arc 13.3 to
   // 26.7 mm of 40), 3 mm off the line; none for the expert.
@@ -84,6 +86,7 @@ TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   EXPECT_NEAR(medianDepthError(deep, 29, 40), 0.0, 0.2);
   EXPECT_GT(deep["depth_error_max_mm"].get<double>(), 1.3);
   EXPECT_NEAR(deep["lateral_deviation_mean_abs_mm"].get<double>(), 0.0, 0.2);
+  EXPECT_NEAR(offline["lateral_deviation_mean_abs_mm"].get<double>(), 3.0, 0.2);
   EXPECT_NEAR(expert["lateral_deviation_mean_abs_mm"].get<double>(), 0.0, 0.2);
   EXPECT_NEAR(medianDepthError(expert, 0, 40), 0.0, 0.2);
   EXPECT_LT(expert["depth_error_mean_abs_mm"].get<double>(), 0.2);
@@ -93,39 +96,27 @@ TEST(ScoreClass, ScriptedErrorsShowInTheirMetricsAndVerdicts) {
   // The cut path (41 mm) plus plunge and withdrawal (2 x 10 mm).
   EXPECT_NEAR(expert["path_length_mm"].get<double>(), 61.0, 3.0);
 
-  EXPECT_EQ(cls["distribution"]["trainees_scored"], 2);
+  EXPECT_EQ(cls["distribution"]["trainees_scored"], 3);
   EXPECT_EQ(cls["distribution"]["passed"], 1);
   const std::string csv = readText(dir / "c" / "class.csv");
-  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 4);
   const std::string html = readText(dir / "c" / "class.html");
-  for (const char* name : {"expert", "novice_deep"})
+  for (const char* name : {"expert", "novice_deep", "novice_offline"})
     EXPECT_NE(html.find(name), std::string::npos) << name;
   EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "report.json"));
 }
 
-#else
-TEST(ScoreClass, AnOfflineTraineeFailsTheOnLineCriterion) {
-  const fs::path dir = testDir();
-  const nlohmann::json cls = scoreClass(dir, {"expert.csv", "novice_offline.csv"}, "");
-  const nlohmann::json& offline = row(cls, "novice_offline");
-  EXPECT_FALSE(offline["pass"].get<bool>());
-  EXPECT_TRUE(failed(offline, "on line"));
-  EXPECT_NEAR(offline["lateral_deviation_mean_abs_mm"].get<double>(), 3.0, 0.2);
-}
-
 TEST(ScoreClass, StrokesPausesAndTimeLimit) {
   // The resident lifts the blade once and pauses, the slow trainee takes 9 s: their kinematics
-  // and time verdicts, on 2 mm cells, which cut these long recordings faster (about 4 minutes
-  // on two loaded cores).
+  // and time verdicts.
   const fs::path dir = testDir();
-  const nlohmann::json cls = scoreClass(dir, {"resident.json", "novice_slow.csv"}, "--set simulation.spacing_mm=2");
+  const nlohmann::json cls = scoreClass(dir, {"resident.json", "novice_slow.csv"}, "");
   const nlohmann::json& resident = row(cls, "resident");
   const nlohmann::json& slow = row(cls, "novice_slow");
   EXPECT_EQ(resident["strokes"], 2);
   EXPECT_GT(resident["idle_s"].get<double>(), 0.4);
   EXPECT_NEAR(resident["time_s"].get<double>(), 7.2, 0.02);
-  // (On 2 mm cells the first station's depth can miss by more than 1 mm, so only the criteria
-  // these two test are checked here; the depth verdicts are checked on 1 mm cells above.)
+  // (Only the criteria these two test are checked here; the depth verdicts are checked above.)
   EXPECT_FALSE(failed(resident, "done within 8 s"));
   EXPECT_FALSE(failed(resident, "on line")) << resident["failed_criteria"];
   EXPECT_EQ(slow["strokes"], 1);
@@ -135,9 +126,18 @@ TEST(ScoreClass, StrokesPausesAndTimeLimit) {
   EXPECT_FALSE(failed(slow, "on line")) << slow["failed_criteria"];
 }
 
-#endif
+TEST(ScoreClass, EveryTraineeHasAKeyFrameAndAVideo) {
+  // The class's render section (320 x 240): each trainee's frames, their video (the set-up
+  // installs ffmpeg) and, on the class page, the last key frame and a link to the video.
+  const fs::path dir = testDir();
+  scoreClass(dir, {"expert.csv"}, "--set render.fps=2");
+  EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "frames" / "frame_00000.png"));
+  EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "frames" / "video.mp4"));
+  const std::string html = readText(dir / "c" / "class.html");
+  EXPECT_NE(html.find("src='data:image/png;base64,"), std::string::npos);
+  EXPECT_NE(html.find("href='trainees/expert/frames/video.mp4'"), std::string::npos);
+}
 
-#ifndef INCISE_CLASS_LONG
 TEST(ScoreClass, ABadTrajectoryStopsTheClassNamingFileAndRow) {
   const fs::path dir = testDir();
   fs::create_directories(dir / "in");
@@ -155,4 +155,3 @@ TEST(ScoreClass, ABadTrajectoryStopsTheClassNamingFileAndRow) {
   EXPECT_EQ(none.exitCode, 2);
   EXPECT_NE(none.err.find("no such trajectory file or folder"), std::string::npos) << none.err;
 }
-#endif

@@ -2,6 +2,7 @@
 #include "incise/scenarios/runner.h"
 
 #include <filesystem>
+#include <fstream>
 
 #include <gtest/gtest.h>
 
@@ -60,6 +61,13 @@ TEST(RunnerRender, TheCutIsVisibleInTheFrames) {
   // And the picture changed (the blade moved and the wound opened).
   const incise::render::ImageDiff d = incise::render::compareImages(first, final);
   EXPECT_GT(d.differing, 100u);
+  // The set-up installs ffmpeg, so every rendered run has its video: an MP4 file (its first box
+  // is 'ftyp') beside the frames, named in the report.
+  EXPECT_EQ(r.report.render->video.value_or("none"), "frames/video.mp4") << r.report.render->videoNote;
+  std::ifstream mp4(out / "frames" / "video.mp4", std::ios::binary);
+  char head[8] = {};
+  mp4.read(head, sizeof head);
+  EXPECT_EQ(std::string(head + 4, 4), "ftyp");
 }
 
 TEST(RunnerRender, NoRenderSectionMeansNoFramesAndAStageMarkedSkipped) {

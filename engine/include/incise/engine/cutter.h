@@ -57,6 +57,7 @@ struct CutChange {
   std::size_t splitCells = 0;                  ///< cells split by the blade (split mode)
   std::size_t waitingCells = 0;                ///< cells entered but not yet crossed
   std::size_t skippedCells = 0;                ///< crossed cells whose cut pattern is not supported
+  std::size_t sliverCells = 0;                 ///< cells too thin to split again, cut along their faces instead
   std::size_t frontCells = 0;                  ///< cells split at a front (split mode)
   std::size_t frontSnaps = 0;                  ///< vertices a front passed too close to, taken onto it
   /// The same change as remap tables, for Solver::applyTopologyChange (the map's body is

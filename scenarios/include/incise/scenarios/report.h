@@ -49,6 +49,7 @@ struct CutSection {
   std::size_t splitCells = 0;          ///< cells split by the blade
   std::size_t dissociatedFaces = 0;    ///< faces turned into pairs of cut walls
   std::size_t unsupportedCells = 0;    ///< crossed cells whose cut pattern is not supported
+  std::size_t sliverCells = 0;         ///< cells too thin to split again, cut along their faces
   double achievedAreaMm2 = 0;          ///< area of the cut walls (one side), mm^2
   double sweptAreaInTissueMm2 = 0;     ///< area of the swept surface inside tissue, mm^2
   std::optional<SurfaceDistance> fidelity; ///< achieved against swept (when either exists)
