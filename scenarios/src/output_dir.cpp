@@ -5,10 +5,14 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <fstream>
+#include <set>
 
 #include <cstring>
 
+#include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
 
 namespace fs = std::filesystem;
@@ -16,28 +20,52 @@ namespace fs = std::filesystem;
 namespace incise::scenarios {
 namespace {
 
-/// True when @p dir is a folder that incise may replace: empty, or holding one of @p markers.
-bool replaceable(const fs::path& dir, const std::vector<std::string>& markers) {
+/// The file that lists what incise wrote into an output folder, one name per line.
+constexpr const char* kManifest = ".incise-output";
+
+/// Why @p dir may not be replaced, or "" when incise may replace it: it is empty, or every
+/// entry in it is one that incise wrote there (listed in its manifest).
+std::string notReplaceable(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec))
-    return false;
+    return "it is not a folder";
   if (fs::is_empty(dir, ec))
-    return true;
-  for (const auto& m : markers)
-    if (fs::is_regular_file(dir / m, ec)) return true;
-  return false;
+    return "";
+  std::ifstream in(dir / kManifest);
+  if (!in)
+    return "it holds files and no list of what incise wrote there (" + std::string(kManifest) + ")";
+  std::set<std::string> written;
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty() && line[0] != '#')
+      written.insert(line);
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name != kManifest && !written.count(name))
+      return "it holds " + name + ", which incise did not write";
+  }
+  return ec ? "it cannot be read (" + ec.message() + ")" : "";
 }
 
-std::string joined(const std::vector<std::string>& markers) {
-  std::string s;
-  for (const auto& m : markers) s += (s.empty() ? "" : " or ") + m;
-  return s;
+/// Lists the top-level entries of @p dir in its manifest (written last, so an interrupted
+/// run's folder never has one).
+void writeManifest(const fs::path& dir) {
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir, ec))
+    names.push_back(entry.path().filename().string());
+  std::sort(names.begin(), names.end());
+  writeFileAtomically(dir / kManifest, [&](std::ostream& o) {
+    o << "# Written by incise: what it wrote in this folder. --force replaces the folder only\n"
+         "# while it holds these and nothing else.\n";
+    for (const std::string& n : names)
+      if (n != kManifest)
+        o << n << '\n';
+  });
 }
 
 } // namespace
 
-OutputDir::OutputDir(const std::string& outDir, bool force, const std::vector<std::string>& markers)
-    : markers_(markers) {
+OutputDir::OutputDir(const std::string& outDir, bool force) {
   if (outDir.empty())
     throw InputError("run: no output directory given; pass --out DIR");
   out_ = fs::absolute(outDir).lexically_normal();
@@ -50,10 +78,11 @@ OutputDir::OutputDir(const std::string& outDir, bool force, const std::vector<st
     if (!force)
       throw InputError(out_.string() + ": already exists; choose another --out directory or pass "
                        "--force to replace it");
-    if (!replaceable(out_, markers))
-      throw InputError(out_.string() + ": --force replaces only a folder that holds an earlier "
-                       "run (" + joined(markers) + ") or nothing; this one holds other files, so it "
-                       "is left alone. Choose another --out directory");
+    const std::string why = notReplaceable(out_);
+    if (!why.empty())
+      throw InputError(out_.string() + ": --force replaces only a folder that incise wrote or an "
+                       "empty one, and " + why + ", so it is left alone. Choose another --out "
+                       "directory");
   }
   // The highest folder this run creates, removed again if the run fails.
   for (fs::path p = out_.parent_path(); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
@@ -128,8 +157,9 @@ void OutputDir::removeStaleStaging() const {
 
 void OutputDir::publish() {
   std::error_code ec;
+  writeManifest(stage_);
   if (fs::exists(out_, ec)) {
-    if (!replaceable(out_, markers_)) {
+    if (!notReplaceable(out_).empty()) {
       published_ = true; // keep the staging folder: it holds the finished run
       throw InputError(out_.string() + ": appeared during the run and holds other files; the "
                        "finished run is left in " + stage_.string());

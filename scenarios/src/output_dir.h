@@ -17,12 +17,11 @@ class OutputDir {
 public:
   /// Checks the destination and creates the staging folder.
   /// @param[in] outDir  the destination as given (relative paths and a trailing slash work)
-  /// @param[in] force   replace an existing destination, but only one that holds a report of
-  ///                    an earlier run (one of @p markers) or is empty: never any other folder
-  /// @param[in] markers the files that mark a folder incise wrote (report.json for a run)
+  /// @param[in] force   replace an existing destination, but only an empty one or one that
+  ///                    incise wrote and nothing else has added to (publish() lists what it
+  ///                    holds in .incise-output): never any other folder
   /// @throws InputError naming the folder and the fix
-  OutputDir(const std::string& outDir, bool force,
-            const std::vector<std::string>& markers = {"report.json"});
+  OutputDir(const std::string& outDir, bool force);
   ~OutputDir();
   OutputDir(const OutputDir&) = delete;
   OutputDir& operator=(const OutputDir&) = delete;
@@ -31,7 +30,7 @@ public:
   const std::filesystem::path& staging() const { return stage_; }
   /// The destination.
   const std::filesystem::path& destination() const { return out_; }
-  /// Moves the staging folder into place (replacing an earlier run's folder with --force).
+  /// Lists the staging folder's entries in its .incise-output and moves it into place (replacing an earlier run's folder with --force).
   /// @throws InputError when the rename fails
   void publish();
 
@@ -39,7 +38,6 @@ private:
   void lock();
   void removeStaleStaging() const;
 
-  std::vector<std::string> markers_;
   std::filesystem::path out_, stage_, createdTop_, lockPath_;
   int lockFd_ = -1;
   bool published_ = false;

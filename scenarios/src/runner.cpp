@@ -923,7 +923,9 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   const StagePlan plan = makePlan(sc);
   Executed done;
   RunReport report = startReport(sc);
-  report.timing.threads = threads;
+  // The worker threads the run had: with 0 (every core), as many as the machine gives.
+  report.timing.threads =
+      int(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
 
   SharedScenePtr own;
   SharedScene* shared = options.scene;

@@ -1168,12 +1168,8 @@ Scenario validate(const TreeNode& root, const std::string& displayName, const st
       detail::readCriteriaSection(*n, s.criteria, c.errors);
   }
 
-  if (!c.errors.empty()) {
-    std::string message;
-    for (const std::string& e : c.errors)
-      message += (message.empty() ? "" : "\n") + e;
-    throw InputError(message);
-  }
+  if (!c.errors.empty())
+    throw InputError(detail::problemsText(c.errors));
   s.warnings = std::move(c.warnings);
   return s;
 }
@@ -1204,12 +1200,8 @@ Scenario parseScenarioString(const std::string& yaml, const std::string& display
                              const std::string& baseDir, const ParseOptions& options) {
   std::vector<std::string> errors;
   TreeNode root;
-  if (!detail::loadTree(yaml, displayName, root, errors)) {
-    std::string message;
-    for (const std::string& e : errors)
-      message += (message.empty() ? "" : "\n") + e;
-    throw InputError(message);
-  }
+  if (!detail::loadTree(yaml, displayName, root, errors))
+    throw InputError(detail::problemsText(errors));
   for (const std::string& o : options.overrides)
     detail::applyOverride(root, o, errors);
   return validate(root, displayName, baseDir, std::move(errors));

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <unordered_set>
 
 #include <yaml-cpp/yaml.h>
 
@@ -16,29 +17,68 @@ std::string markText(const std::string& name, const YAML::Mark& mark) {
   return name + ":" + std::to_string(mark.line + 1) + ":" + std::to_string(mark.column + 1);
 }
 
-// Copies a yaml-cpp node; every node's `where` is its own position, or @p fixedWhere if given
-// (an override's value has no position in the scenario file).
-void convert(const YAML::Node& in, const std::string& name, const std::string& fixedWhere,
-             TreeNode& out, std::vector<std::string>& errors) {
-  out.where = fixedWhere.empty() ? markText(name, in.Mark()) : fixedWhere;
-  switch (in.Type()) {
-  case YAML::NodeType::Scalar:
-    out.kind = TreeNode::Kind::Scalar;
-    out.scalar = in.Scalar();
-    break;
-  case YAML::NodeType::Sequence:
-    out.kind = TreeNode::Kind::Sequence;
-    for (const YAML::Node& item : in) {
-      out.items.emplace_back();
-      convert(item, name, fixedWhere, out.items.back(), errors);
+/// How many nodes a scenario may hold once its aliases are followed, and how deep it may
+/// nest: a scenario has a few hundred nodes (a keyframed trajectory some thousands), while a
+/// file of nested aliases a few kilobytes long stands for billions.
+constexpr std::size_t kMaxNodes = 500'000;
+constexpr int kMaxDepth = 64;
+
+/// Copies yaml-cpp nodes into TreeNodes, within the limits above; every node's `where` is its
+/// own position, or fixedWhere if given (an override's value has no position in the file).
+struct Converter {
+  std::string name, fixedWhere;
+  std::vector<std::string>& errors;
+  std::size_t nodes = 0;
+  bool overLimit = false;
+
+  bool budget(const YAML::Node& in, int depth) {
+    if (overLimit)
+      return false;
+    if (++nodes <= kMaxNodes && depth <= kMaxDepth)
+      return true;
+    overLimit = true;
+    errors.push_back(markText(name, in.Mark()) + ": the document " +
+                     (depth > kMaxDepth ? "nests deeper than " + std::to_string(kMaxDepth) + " levels"
+                                        : "holds more than " + std::to_string(kMaxNodes) +
+                                              " values once its aliases (*name) are expanded") +
+                     "; a scenario needs a few hundred: write the values out instead of nesting aliases");
+    return false;
+  }
+
+  void convert(const YAML::Node& in, TreeNode& out, int depth = 0) {
+    if (!budget(in, depth))
+      return;
+    out.where = fixedWhere.empty() ? markText(name, in.Mark()) : fixedWhere;
+    switch (in.Type()) {
+    case YAML::NodeType::Scalar:
+      out.kind = TreeNode::Kind::Scalar;
+      out.scalar = in.Scalar();
+      break;
+    case YAML::NodeType::Sequence:
+      out.kind = TreeNode::Kind::Sequence;
+      for (const YAML::Node& item : in) {
+        out.items.emplace_back();
+        convert(item, out.items.back(), depth + 1);
+        if (overLimit)
+          return;
+      }
+      break;
+    case YAML::NodeType::Map:
+      out.kind = TreeNode::Kind::Map;
+      convertMap(in, out, depth);
+      break;
+    default:
+      out.kind = TreeNode::Kind::Null;
+      break;
     }
-    break;
-  case YAML::NodeType::Map:
-    out.kind = TreeNode::Kind::Map;
-    for (auto it = in.begin(); it != in.end(); ++it) {
+  }
+
+  void convertMap(const YAML::Node& in, TreeNode& out, int depth) {
+    std::unordered_set<std::string> seen;
+    for (auto it = in.begin(); it != in.end() && !overLimit; ++it) {
       TreeNode key, value;
-      convert(it->first, name, fixedWhere, key, errors);
-      convert(it->second, name, fixedWhere, value, errors);
+      convert(it->first, key, depth + 1);
+      convert(it->second, value, depth + 1);
       // yaml-cpp marks an empty value at the next token, often on a later line: point at its key.
       if (value.kind == TreeNode::Kind::Null)
         value.where = key.where;
@@ -46,24 +86,20 @@ void convert(const YAML::Node& in, const std::string& name, const std::string& f
         errors.push_back(key.where + ": a key must be a plain name, got " + describe(key));
         continue;
       }
-      if (out.find(key.scalar)) {
-        errors.push_back(key.where + ": duplicate key " + key.scalar +
-                         "; remove one of the two");
+      if (!seen.insert(key.scalar).second) {
+        errors.push_back(key.where + ": duplicate key " + key.scalar + "; remove one of the two");
         continue;
       }
       out.entries.emplace_back(std::move(key), std::move(value));
     }
-    break;
-  default:
-    out.kind = TreeNode::Kind::Null;
-    break;
   }
-}
+};
 
 // One step of an override key: a map key or a list index.
 struct Step {
   std::string key; // empty for an index
   std::size_t index = 0;
+  std::string digits; // the index as written
 };
 
 bool splitKey(const std::string& key, std::vector<Step>& steps) {
@@ -80,7 +116,8 @@ bool splitKey(const std::string& key, std::vector<Step>& steps) {
       if (!std::all_of(digits.begin(), digits.end(),
                        [](char c) { return std::isdigit(static_cast<unsigned char>(c)); }))
         return false;
-      steps.push_back({"", static_cast<std::size_t>(std::stoul(digits))});
+      // More digits than any list can hold: an index out of range (said so below).
+      steps.push_back({"", digits.size() > 12 ? std::size_t(-1) : static_cast<std::size_t>(std::stoull(digits)), digits});
       i = close + 1;
     } else {
       if (!steps.empty()) {
@@ -93,7 +130,7 @@ bool splitKey(const std::string& key, std::vector<Step>& steps) {
         ++i;
       if (i == start)
         return false;
-      steps.push_back({key.substr(start, i - start), 0});
+      steps.push_back({key.substr(start, i - start), 0, ""});
     }
   }
   return !steps.empty() && !steps.front().key.empty();
@@ -127,7 +164,10 @@ bool loadTree(const std::string& yaml, const std::string& displayName, TreeNode&
     return false;
   }
   out = TreeNode{};
-  convert(doc, displayName, "", out, errors);
+  Converter converter{displayName, "", errors};
+  converter.convert(doc, out);
+  if (converter.overLimit)
+    return false;
   if (out.where == displayName)
     out.where = displayName + ":1:1";
   return true;
@@ -145,7 +185,7 @@ void applyOverride(TreeNode& root, const std::string& override, std::vector<std:
   TreeNode value;
   try {
     std::vector<std::string> valueErrors;
-    convert(YAML::Load(override.substr(eq + 1)), label, label, value, valueErrors);
+    Converter{label, label, valueErrors}.convert(YAML::Load(override.substr(eq + 1)), value);
     for (const std::string& e : valueErrors)
       errors.push_back(label + ": " + e.substr(e.find(": ") + 2));
     if (!valueErrors.empty())
@@ -207,9 +247,9 @@ void applyOverride(TreeNode& root, const std::string& override, std::vector<std:
         return;
       }
       const std::size_t size = node->items.size();
-      path += "[" + std::to_string(step.index) + "]";
+      path += "[" + step.digits + "]";
       if (step.index > size || (step.index == size && remove)) {
-        errors.push_back(label + ": index " + std::to_string(step.index) +
+        errors.push_back(label + ": index " + step.digits +
                          " is out of range; the list has " + std::to_string(size) +
                          (size == 1 ? " item" : " items"));
         return;
@@ -226,6 +266,16 @@ void applyOverride(TreeNode& root, const std::string& override, std::vector<std:
     }
   }
   *node = std::move(value);
+}
+
+std::string problemsText(const std::vector<std::string>& problems) {
+  constexpr std::size_t kShown = 20;
+  std::string message;
+  for (std::size_t i = 0; i < problems.size() && i < kShown; ++i)
+    message += (message.empty() ? "" : "\n") + problems[i];
+  if (problems.size() > kShown)
+    message += "\n... and " + std::to_string(problems.size() - kShown) + " more problems like these";
+  return message;
 }
 
 std::string describe(const TreeNode& node) {

@@ -24,13 +24,17 @@ struct TreeNode {
 };
 
 /// Parses @p yaml into @p out. On a syntax error (or a duplicate key) appends
-/// "displayName:line:col: ..." to @p errors; returns false only if nothing could be read.
+/// "displayName:line:col: ..." to @p errors; returns false if nothing could be read, or the
+/// document is too large or too deep once its aliases are followed (an alias bomb).
 bool loadTree(const std::string& yaml, const std::string& displayName, TreeNode& out,
               std::vector<std::string>& errors);
 
 /// Applies one "KEY=VALUE" override to @p root; problems go to @p errors as
 /// "--set KEY=VALUE: ...". A null VALUE ("~" or "null") removes KEY from its map.
 void applyOverride(TreeNode& root, const std::string& override, std::vector<std::string>& errors);
+
+/// The problems as one message, one per line: the first 20, then how many more there are.
+std::string problemsText(const std::vector<std::string>& problems);
 
 /// What a node is, for "expected ..., got ..." messages: "nothing", "a list", "a map" or the
 /// scalar in quotes.

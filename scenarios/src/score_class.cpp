@@ -230,7 +230,7 @@ int scoreClass(const ClassSpec& spec) {
   // Handle first, so the thread pool that meshing starts can be ended before forking.
   tbb::task_scheduler_handle pool{tbb::attach{}};
   const std::vector<Trainee> trainees = parseTrainees(spec, classTrajectoryFiles(spec.trajectories));
-  OutputDir out(spec.outDir, spec.force, {"class.json"});
+  OutputDir out(spec.outDir, spec.force);
   gClassStop = 0;
   const ClassSignals signals;
   const fs::path runs = out.staging() / "trainees";

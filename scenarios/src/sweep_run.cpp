@@ -161,7 +161,7 @@ int runSweep(const SweepSpec& spec) {
   }
   if (spec.executable.empty() || !fs::exists(spec.executable))
     throw InputError("sweep: cannot find the incise executable to run each point ('" + spec.executable + "')");
-  OutputDir out(spec.outDir, spec.force, {"shard.json", "sweep.json"});
+  OutputDir out(spec.outDir, spec.force);
   g_stopSignal = 0;
   auto oldInt = std::signal(SIGINT, onStop), oldTerm = std::signal(SIGTERM, onStop);
   const std::vector<RunOutcome> outcomes = runPoints(spec, mine, (out.staging() / "runs").string());
@@ -222,7 +222,7 @@ int mergeSweeps(const std::vector<std::string>& shardDirs, const std::string& ou
   const SweepSpec s = specFromJson(spec);
   const std::vector<SweepPoint> all = sweepPoints(s);
   const std::size_t reference = referencePoint(s, all);
-  OutputDir out(outDir, force, {"shard.json", "sweep.json"});
+  OutputDir out(outDir, force);
   // The runs are linked (copied where links cannot be made) into one runs/ folder.
   const fs::path runs = out.staging() / "runs";
   fs::create_directories(runs);

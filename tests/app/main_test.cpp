@@ -327,21 +327,43 @@ TEST(RunCommand, TargetOutsideTheVolumeIsRefused) {
 TEST(RunCommand, ExistingOutputIsRefusedWithoutForceAndAnEarlierRunReplacedWithIt) {
   const fs::path dir = testDir();
   writeText(dir / "s.yaml", kSmallScenario);
-  writeText(dir / "out" / "report.json", "{}");
-  writeText(dir / "out" / "old.txt", "from an earlier run");
   const std::string cmd = "run " + shellQuote((dir / "s.yaml").string()) + " --out " +
                           shellQuote((dir / "out").string());
+  const auto first = runIncise(cmd, dir);
+  ASSERT_EQ(first.exitCode, 0) << first.err;
+  EXPECT_TRUE(fs::is_regular_file(dir / "out" / ".incise-output"));
   const auto refused = runIncise(cmd, dir);
   expectRefused(refused);
   EXPECT_CONTAINS(refused.err, "already exists");
   EXPECT_CONTAINS(refused.err, "--force");
-  EXPECT_TRUE(fs::exists(dir / "out" / "old.txt")); // untouched
 
+  fs::remove(dir / "out" / "report.html"); // a folder incise wrote, less a file, is still its own
   const auto forced = runIncise(cmd + " --force", dir);
   ASSERT_EQ(forced.exitCode, 0) << forced.err;
-  EXPECT_FALSE(fs::exists(dir / "out" / "old.txt")); // replaced, not merged
   EXPECT_TRUE(fs::is_regular_file(dir / "out" / "report.json"));
+  EXPECT_TRUE(fs::is_regular_file(dir / "out" / "report.html"));
   expectOnly(dir, {"s.yaml", "out"});
+}
+
+TEST(RunCommand, ForceNeverDeletesAFileTheUserAddedToARun) {
+  const fs::path dir = testDir();
+  writeText(dir / "s.yaml", kSmallScenario);
+  const std::string cmd = "run " + shellQuote((dir / "s.yaml").string()) + " --out " +
+                          shellQuote((dir / "out").string());
+  ASSERT_EQ(runIncise(cmd, dir).exitCode, 0);
+  writeText(dir / "out" / "notes.txt", "the user's notes on this run");
+  const auto r = runIncise(cmd + " --force", dir);
+  expectRefused(r);
+  EXPECT_CONTAINS(r.err, "notes.txt, which incise did not write");
+  EXPECT_TRUE(fs::is_regular_file(dir / "out" / "notes.txt"));
+  EXPECT_TRUE(fs::is_regular_file(dir / "out" / "report.json"));
+  // A folder that only looks like a run (a report.json but no list of what incise wrote).
+  writeText(dir / "fake" / "report.json", "{}");
+  const auto fake = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --force --out " +
+                                  shellQuote((dir / "fake").string()),
+                              dir);
+  expectRefused(fake);
+  EXPECT_TRUE(fs::is_regular_file(dir / "fake" / "report.json"));
 }
 
 TEST(RunCommand, ForceNeverReplacesAFolderThatIsNotARun) {
@@ -368,15 +390,18 @@ TEST(RunCommand, TrailingSlashAndRelativeOutputWork) {
 TEST(RunCommand, FailedForcedRunKeepsTheOldOutput) {
   // --force replaces the old directory only with a finished run.
   const fs::path dir = testDir();
-  writeText(dir / "out" / "report.json", "{}");
-  writeText(dir / "out" / "old.txt", "from an earlier run");
-  writeText(dir / "s.yaml", std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n");
-  const auto r = runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --force --out " +
+  writeText(dir / "s.yaml", kSmallScenario);
+  ASSERT_EQ(runIncise("run " + shellQuote((dir / "s.yaml").string()) + " --out " + shellQuote((dir / "out").string()), dir)
+                .exitCode,
+            0);
+  const std::string before = readText(dir / "out" / "report.json");
+  writeText(dir / "bad.yaml", std::string(kSmallScenario) + "target: {path: [[0, 0, 5], [60, 0, 5]], depth_mm: 2}\n");
+  const auto r = runIncise("run " + shellQuote((dir / "bad.yaml").string()) + " --force --out " +
                                shellQuote((dir / "out").string()),
                            dir);
   expectRefused(r);
-  EXPECT_TRUE(fs::exists(dir / "out" / "old.txt"));
-  expectOnly(dir, {"s.yaml", "out"});
+  EXPECT_EQ(readText(dir / "out" / "report.json"), before);
+  expectOnly(dir, {"s.yaml", "bad.yaml", "out"});
 }
 
 TEST(RunCommand, UnwritableOutputLocationIsRefused) {

@@ -441,6 +441,9 @@ TEST(Scenario, OverrideErrorsNameTheOverride) {
             "--set simulation.spcing_mm=2: simulation.spcing_mm is not a known key; did you mean spacing_mm?");
   EXPECT_EQ(errorsOf(kBase, {"tissues[5].iso=3"})[0],
             "--set tissues[5].iso=3: index 5 is out of range; the list has 2 items");
+  EXPECT_EQ(errorsOf(kBase, {"tissues[99999999999999999999999].name=x"})[0],
+            "--set tissues[99999999999999999999999].name=x: index 99999999999999999999999 is out of range; the "
+            "list has 2 items");
   EXPECT_EQ(errorsOf(kBase, {"simulation.dt"})[0],
             "--set simulation.dt: expected KEY=VALUE with KEY a dotted path such as simulation.dt or "
             "tissues[0].material.youngs_modulus_kpa");
@@ -528,4 +531,34 @@ TEST(Scenario, CurvedBladeFollowsItsArc) {
   EXPECT_LT(worst, 0.25);         // mm, well inside the 1 mm tolerance
   EXPECT_GE(lowest, -4.0 - 1e-9); // never deeper than planned
   EXPECT_LT(worstNormal, 1e-2);
+}
+
+TEST(Scenario, AnAliasBombIsRefusedBeforeItExpands) {
+  // Ten levels of nine aliases: a few hundred bytes that stand for 9^10 values.
+  std::string yaml = "a0: &a0 [x, x, x, x, x, x, x, x, x]\n";
+  for (int i = 1; i <= 10; ++i) {
+    yaml += "a" + std::to_string(i) + ": &a" + std::to_string(i) + " [";
+    for (int k = 0; k < 9; ++k) yaml += std::string(k ? ", " : "") + "*a" + std::to_string(i - 1);
+    yaml += "]\n";
+  }
+  const auto errors = errorsOf(yaml + "name: *a10\n");
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_NE(errors[0].find("holds more than 500000 values once its aliases (*name) are expanded"), std::string::npos)
+      << errors[0];
+  std::string deep = "name: ";
+  for (int i = 0; i < 100; ++i) deep += "[";
+  deep += std::string(100, ']') + "\n";
+  EXPECT_NE(errorsOf(deep)[0].find("nests deeper than 64 levels"), std::string::npos);
+}
+
+TEST(Scenario, ManyUnknownKeysAreReportedQuicklyAndBriefly) {
+  // 100 000 unknown keys: each is looked up once (not against every other), and the message
+  // gives the first 20 and a count.
+  std::string yaml = kBase;
+  for (int i = 0; i < 100000; ++i) yaml += "unknown_key_" + std::to_string(i) + ": 1\n";
+  const auto errors = errorsOf(yaml);
+  ASSERT_EQ(errors.size(), 21u);
+  EXPECT_EQ(errors[0].rfind("pad.yaml:", 0), 0u);
+  EXPECT_NE(errors[0].find("unknown_key_0 is not a known key"), std::string::npos);
+  EXPECT_EQ(errors[20], "... and 99980 more problems like these");
 }
