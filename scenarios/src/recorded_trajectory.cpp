@@ -305,13 +305,18 @@ std::vector<RawSample> usableRows(const RecordedSpec& spec, std::vector<RawSampl
   if (kept.size() < 2 || 2 * out.skippedRows > raw.size())
     throw InputError(spec.fileAsWritten + ": only " + std::to_string(kept.size()) + " of " +
                      std::to_string(raw.size()) + " samples are usable" +
-                     (nanRows.empty() ? "" : " (" + rowList(nanRows) + " hold NaN or empty values)") +
+                     (nanRows.empty() ? "" : " (" + rowList(nanRows) + (nanRows.size() == 1 ? " holds" : " hold") + " NaN or empty values)") +
                      "; a recording needs at least two samples and most rows complete");
   if (!nanRows.empty())
     out.warnings.push_back(spec.fileAsWritten + ": " + rowList(nanRows) +
-                           " hold NaN or empty values and are skipped; the blade moves straight between the rows around them");
+                           (nanRows.size() == 1 ? " holds NaN or empty values and is skipped; the blade moves straight "
+                                                  "between the rows around it"
+                                                : " hold NaN or empty values and are skipped; the blade moves straight "
+                                                  "between the rows around them"));
   if (!repeatRows.empty())
-    out.warnings.push_back(spec.fileAsWritten + ": " + rowList(repeatRows) + " repeat the previous row's time and are skipped");
+    out.warnings.push_back(spec.fileAsWritten + ": " + rowList(repeatRows) +
+                           (repeatRows.size() == 1 ? " repeats the previous row's time and is skipped"
+                                                   : " repeat the previous row's time and are skipped"));
   if (!spec.unitsGiven) {
     Aabb box = Aabb::empty();
     for (const RawSample& s : kept)
@@ -469,7 +474,7 @@ std::vector<std::string> posesOutside(const Trajectory& trajectory, const std::v
       outside.push_back(k < rows.size() ? rows[k] : k + 1);
   if (outside.empty())
     return {};
-  return {file + ": " + rowList(outside) + " put the blade tip far outside the volume (x " + fmt(bounds.min.x()) +
+  return {file + ": " + rowList(outside) + (outside.size() == 1 ? " puts" : " put") + " the blade tip far outside the volume (x " + fmt(bounds.min.x()) +
           " to " + fmt(bounds.max.x()) + ", y " + fmt(bounds.min.y()) + " to " + fmt(bounds.max.y()) + ", z " +
           fmt(bounds.min.z()) + " to " + fmt(bounds.max.z()) + " mm); check the registration"};
 }
