@@ -49,7 +49,7 @@ render:
   width: 320
   height: 240
   fps: 2
-  camera: {eye: [0, -110, 80], target: [0, 0, -5], up: [0, 0, 1], fov_deg: 40}
+  camera: {eye: [0, -52, 38], target: [0, 0, -4], up: [0, 0, 1], fov_deg: 40}   # the pad fills the frame
 
 criteria:
   - {name: on line (every station within 2 mm), metric: cut.accuracy.profile.lateral_deviation_mm, max_abs: 2}
