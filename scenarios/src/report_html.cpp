@@ -268,6 +268,8 @@ std::string metricTables(const RunReport& r) {
       << row("completeness at " + fmt(fid->fixedToleranceMm, 3, "mm"), fmt(fid->completenessFixed))
       << row("cut mode", fmt(r.cut.mode)) << row("cells split", fmt(r.cut.splitCells))
       << row("faces dissociated", fmt(r.cut.dissociatedFaces))
+      << row("cells cut along lattice faces (pattern not supported)", fmt(r.cut.unsupportedCells))
+      << row("slivers cut along their faces", fmt(r.cut.sliverCells))
       << row("run time", fmt(r.timing.wallS, 3, "s"));
   else
     o << row("fidelity", "no cut was made");
