@@ -50,13 +50,14 @@ bool failed(const nlohmann::json& r, const std::string& criterion) {
 
 /// Runs score-class on @p files (of assets/class) into dir/c with @p sets (no frames unless
 /// @p sets gives a render section back); returns class.json.
-nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& files, const std::string& sets) {
+nlohmann::json scoreClass(const fs::path& dir, const std::vector<std::string>& files, const std::string& sets,
+                          const std::string& out = "c") {
   std::string args = "score-class " + shellQuote((kClass / "class.yaml").string());
   for (const std::string& f : files)
     args += " " + shellQuote((kClass / f).string());
-  const auto r = runIncise(args + " --jobs 2 " + (sets.empty() ? "--set 'render=~'" : sets) + " --out " + shellQuote((dir / "c").string()), dir);
+  const auto r = runIncise(args + " --jobs 2 " + (sets.empty() ? "--set 'render=~'" : sets) + " --out " + shellQuote((dir / out).string()), dir);
   EXPECT_EQ(r.exitCode, 0) << r.err;
-  const nlohmann::json cls = readJson(dir / "c" / "class.json");
+  const nlohmann::json cls = readJson(dir / out / "class.json");
   EXPECT_EQ(cls["trainees"].size(), files.size());
   for (const nlohmann::json& t : cls["trainees"])
     EXPECT_EQ(t["status"], "ok") << t["name"] << ": " << t.value("reason", "");
@@ -129,11 +130,16 @@ TEST(ScoreClass, StrokesPausesAndTimeLimit) {
 TEST(ScoreClass, EveryTraineeHasAKeyFrameAndAVideo) {
   // The class's render section (320 x 240): each trainee's frames, their video (the set-up
   // installs ffmpeg) and, on the class page, the last key frame and a link to the video.
+  // The output folder's name holds shell syntax: ffmpeg is started with an argument vector,
+  // so nothing runs it.
   const fs::path dir = testDir();
-  scoreClass(dir, {"expert.csv"}, "--set render.fps=2");
-  EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "frames" / "frame_00000.png"));
-  EXPECT_TRUE(fs::exists(dir / "c" / "trainees" / "expert" / "frames" / "video.mp4"));
-  const std::string html = readText(dir / "c" / "class.html");
+  const std::string out = "c'$(touch PWNED)'x";
+  scoreClass(dir, {"expert.csv"}, "--set render.fps=2", out);
+  EXPECT_TRUE(fs::exists(dir / out / "trainees" / "expert" / "frames" / "frame_00000.png"));
+  EXPECT_TRUE(fs::exists(dir / out / "trainees" / "expert" / "frames" / "video.mp4"));
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    EXPECT_NE(e.path().filename(), "PWNED") << e.path();
+  const std::string html = readText(dir / out / "class.html");
   EXPECT_NE(html.find("src='data:image/png;base64,"), std::string::npos);
   EXPECT_NE(html.find("href='trainees/expert/frames/video.mp4'"), std::string::npos);
 }
