@@ -1,4 +1,6 @@
 // MetaImage reader: .mha with attached data and .mhd with a detached file, written by hand.
+#include <filesystem>
+
 #include <gtest/gtest.h>
 
 #include "incise/base/error.h"
@@ -131,6 +133,19 @@ TEST(MetaImageReader, EmptyOrAbsurdFieldsAreInputErrors) {
     writeFile(p, cat(c.text, voxels(false)));
     const std::string m = inputErrorOf([&] { readVolume(p); });
     EXPECT_NE(m.find(c.expect), std::string::npos) << c.text << "\n" << m;
+  }
+}
+
+TEST(MetaImageReader, ADataFileThatIsAFolderIsAnInputError) {
+  // A folder opens as a stream but has no size: read as one, it once asked for 2^63 bytes.
+  const std::string p = tmpPath("folder_data.mhd");
+  std::filesystem::create_directories(tmpPath("a_folder"));
+  for (const char* compressed : {"False", "True"}) {
+    writeFile(p, cat(std::string("NDims = 3\nDimSize = 3 2 2\nElementType = MET_USHORT\nCompressedData = ") +
+                         compressed + "\nElementDataFile = a_folder\n",
+                     {}));
+    const std::string m = inputErrorOf([&] { readVolume(p); });
+    EXPECT_NE(m.find("not a file"), std::string::npos) << compressed << ": " << m;
   }
 }
 

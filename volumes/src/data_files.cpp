@@ -1,5 +1,6 @@
 // Reads the voxel bytes a MetaImage or NRRD header points at: attached or detached, raw or
 // zlib/gzip, one file or a list of slice files.
+#include <filesystem>
 #include <fstream>
 
 #include "incise/base/error.h"
@@ -9,11 +10,16 @@ namespace incise::volumes::detail {
 
 namespace {
 std::uint64_t fileSize(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec))
+    throw InputError(path + ": the header names this as its data file, but it is not a file (a "
+                            "folder, or an empty or damaged file name); fix the data file field");
   std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in)
+  const std::streamoff end = in ? std::streamoff(in.tellg()) : -1;
+  if (end < 0)
     throw InputError(path + ": cannot open the data file the header names; check that it "
                             "exists beside the header");
-  return static_cast<std::uint64_t>(in.tellg());
+  return static_cast<std::uint64_t>(end);
 }
 
 /// Offset of the first byte after @p lines newline characters.

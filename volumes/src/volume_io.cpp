@@ -277,7 +277,10 @@ std::vector<unsigned char> readFileBytes(const std::string& path, std::uint64_t 
   if (!in)
     throw InputError(path + ": cannot open the file; check the path and its permissions");
   in.seekg(0, std::ios::end);
-  const std::uint64_t size = static_cast<std::uint64_t>(in.tellg());
+  const std::streamoff end = in.tellg();
+  if (end < 0) // a folder opens, but has no end to seek to
+    throw InputError(path + ": cannot read the file (is it a folder?); check the path");
+  const std::uint64_t size = static_cast<std::uint64_t>(end);
   if (offset > size) return {};
   in.seekg(static_cast<std::streamoff>(offset));
   std::vector<unsigned char> out(size - offset);
