@@ -30,7 +30,8 @@ public:
   const std::filesystem::path& staging() const { return stage_; }
   /// The destination.
   const std::filesystem::path& destination() const { return out_; }
-  /// Lists the staging folder's entries in its .incise-output and moves it into place (replacing an earlier run's folder with --force).
+  /// Lists the staging folder's entries in its .incise-output and moves it into place
+  /// (replacing an earlier run's folder with --force).
   /// @throws InputError when the rename fails
   void publish();
 
