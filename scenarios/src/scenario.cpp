@@ -939,6 +939,16 @@ void readTarget(Context& ctx, const TreeNode& n) {
   c.num(n, "tolerance_mm", path, target.toleranceMm, above(0));
   if (!ok)
     return;
+  // Depth is measured along depth_direction, so every segment must cross it clearly.
+  const double minSin = std::sin(10.0 * M_PI / 180.0);
+  for (std::size_t i = 0; i + 1 < target.path.size(); ++i) {
+    const Eigen::Vector3d seg = target.path[i + 1] - target.path[i];
+    const double len = seg.norm();
+    if (len > 0.0 && seg.cross(target.depthDirection).norm() < minSin * len)
+      c.error(pn->items[i + 1], at("target.path", i + 1) + ": the segment from the previous point runs "
+                                "within 10 degrees of target.depth_direction; depth along it is "
+                                "not defined there, so give a depth_direction across the path");
+  }
   // An explicit crop box must hold the whole plan: the scorer compares in rest space.
   if (ctx.s.volume.crop == VolumeDef::Crop::Box) {
     for (std::size_t i = 0; i < target.path.size(); ++i) {

@@ -259,13 +259,29 @@ void clipPolygon(std::vector<Vector3d>& poly, int axis, double sign, double boun
   poly.swap(out);
 }
 
-// Local frame of one path segment: arc length, depth and sideways offset are linear in x.
+// Local frame of one path segment: arc length along the segment, depth along the plan's depth
+// direction (not orthogonalised against the segment, so a point of the planned surface, the
+// path swept along that direction, has exactly its planned depth on a sloping path) and the
+// sideways offset from the segment's plane. All three are linear in x.
 struct SegmentFrame {
   Vector3d origin, tangent, inward, side;
   double arc0 = 0.0;
+  double tt = 1.0, tw = 0.0, ww = 1.0, det = 1.0; // Gram matrix of (tangent, inward)
+  void finish() {
+    side = tangent.cross(inward).normalized();
+    tt = tangent.dot(tangent);
+    tw = tangent.dot(inward);
+    ww = inward.dot(inward);
+    det = tt * ww - tw * tw;
+  }
   Vector3d local(const Vector3d& x) const {
     const Vector3d r = x - origin;
-    return {arc0 + r.dot(tangent), r.dot(inward), r.dot(side)};
+    const double rs = r.dot(side);
+    const Vector3d q = r - rs * side; // in the span of tangent and inward
+    const double qt = q.dot(tangent), qw = q.dot(inward);
+    const double a = (ww * qt - tw * qw) / det;
+    const double d = (tt * qw - tw * qt) / det;
+    return {arc0 + a, d, rs};
   }
 };
 
@@ -588,11 +604,14 @@ AccuracyResult scoreAccuracy(const TriangleSoup& achieved, const PlannedIncision
     f.tangent = (plan.path[j + 1] - plan.path[j]).normalized();
     const Vector3d mean = dirs[j] + dirs[j + 1];
     const Vector3d perp = mean - mean.dot(f.tangent) * f.tangent;
-    if (perp.norm() <= 1e-6 * std::max(1.0, mean.norm()))
+    // Depth is measured along the inward direction, so it must cross the path clearly
+    // (sin 10 degrees); nearer to parallel, a small sideways step reads as a large depth.
+    if (!(perp.norm() >= std::sin(10.0 * M_PI / 180.0) * mean.norm()))
       throw InputError("incision inward direction near path segment " + std::to_string(j) +
-                       " is parallel to the path; give directions across the path");
-    f.inward = perp.normalized();
-    f.side = f.tangent.cross(f.inward);
+                       " is within 10 degrees of the path; give a depth direction across the "
+                       "path");
+    f.inward = mean.normalized();
+    f.finish();
     f.arc0 = arcs[j];
     arcs[j + 1] = arcs[j] + (plan.path[j + 1] - plan.path[j]).norm();
   }

@@ -472,6 +472,15 @@ TEST(Scenario, TargetInsideVolume) {
   EXPECT_THROW(checkTargetInside(s, shallow), incise::InputError); // bottoms at z = 18
 }
 
+TEST(Scenario, APathAlongTheDepthDirectionIsRefused) {
+  // Depth is measured along depth_direction: a segment that runs down it has no depth.
+  EXPECT_EQ(errorsOf(withLine(20, "  path: [[0, 0, 20], [0.1, 0, 15]]"))[0],
+            "pad.yaml:20:22: target.path[1]: the segment from the previous point runs within 10 degrees of "
+            "target.depth_direction; depth along it is not defined there, so give a depth_direction across the "
+            "path");
+  EXPECT_TRUE(errorsOf(withLine(20, "  path: [[0, 0, 20], [5, 0, 17]]")).empty()); // 31 degrees down
+}
+
 TEST(Scenario, CropBoxMustHoldTarget) {
   EXPECT_EQ(errorsOf(withLine(3, "  source: phantom:sphere\n  crop: [-10, -10, -10, 3, 10, 30]"))[0],
             "pad.yaml:21:22: target.path[1] lies outside volume.crop (pad.yaml:4:9); enlarge the crop box or move "

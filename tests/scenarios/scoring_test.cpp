@@ -436,6 +436,35 @@ TEST(Accuracy, CurvedPathDepthFollowsTheArc) {
   EXPECT_NEAR(r.score, 100.0, 1e-6);
 }
 
+TEST(Accuracy, DepthIsMeasuredAlongTheDepthDirectionOnASlopingPath) {
+  // A path over a ridge (slopes of +-30 degrees) cut vertically: the planned surface itself
+  // has its planned depth at every station, although the depth perpendicular to a sloping
+  // segment is only cos(30) of it.
+  PlannedIncision plan;
+  const double slope = std::tan(M_PI / 6);
+  for (int i = 0; i <= 20; ++i) {
+    const double x = i - 10.0;
+    plan.path.emplace_back(x, 0.0, -slope * std::abs(x));
+  }
+  plan.depthMm = {3.0};
+  const AccuracyResult r = scoreAccuracy(buildPlannedSurface(plan), plan);
+  EXPECT_NEAR(r.depthError.maxAbsMm, 0.0, 1e-9);
+  EXPECT_NEAR(r.score, 100.0, 1e-6);
+  // The same cut 0.5 mm deeper, straight down: +0.5 mm everywhere, whatever the slope.
+  PlannedIncision deeper = plan;
+  deeper.depthMm = {3.5};
+  const AccuracyResult d = scoreAccuracy(buildPlannedSurface(deeper), plan);
+  EXPECT_NEAR(d.depthError.meanMm, 0.5, 1e-9);
+  EXPECT_NEAR(d.depthError.minMm, 0.5, 1e-9);
+  EXPECT_EQ(d.depthError.tooDeepStations, d.depthError.stations);
+}
+
+TEST(Accuracy, ADepthDirectionAlongThePathIsAnInputError) {
+  PlannedIncision plan = straightPlan(0, 20, 0, 3, 3);
+  plan.defaultInward = Vector3d(1.0, 0.0, -0.1); // 5.7 degrees from the path
+  EXPECT_THROW(scoreAccuracy(buildPlannedSurface(straightPlan(0, 20, 0, 3, 3)), plan), InputError);
+}
+
 TEST(Scoring, ResultsDoNotDependOnThreadCount) {
   // A bumpy achieved cut so that distances vary from sample to sample.
   const PlannedIncision plan = straightPlan(0, 30, 0, 5, 31);
