@@ -128,6 +128,9 @@ struct Cutter::Impl {
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> sweptGrid;
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> cellGrid;
   std::set<std::uint32_t> pending; ///< cells the front entered but did not cross
+  /// Cells whose cut pattern was not supported at least once (counted once each, though a
+  /// later step near them tries again).
+  std::unordered_set<std::uint32_t> skippedOnce;
 
   std::vector<std::uint8_t> onCut;       ///< per particle: created on a cut surface
   /// Particle lists of the cells this step re-derived, not yet written into the body's CSR
@@ -938,7 +941,7 @@ struct Cutter::Impl {
       if (s == CellState::Waiting)
         waitingParts.push_back(part);
       if (s == CellState::Skipped) {
-        ++change.skippedCells;
+        change.skippedCells += skippedOnce.insert(part).second;
         snapCell(part, change, touched);
       }
       refresh(touched, change);
@@ -1397,7 +1400,7 @@ struct Cutter::Impl {
           pending.insert(c);
           ++change.waitingCells;
         } else if (s == CellState::Skipped) {
-          ++change.skippedCells;
+          change.skippedCells += skippedOnce.insert(c).second;
           snapCell(c, change, touched); // fall back to the faces we have
         }
         refresh(touched, change);

@@ -56,7 +56,7 @@ struct CutChange {
   std::size_t dissociatedFaces = 0;            ///< faces turned into pairs of cut walls
   std::size_t splitCells = 0;                  ///< cells split by the blade (split mode)
   std::size_t waitingCells = 0;                ///< cells entered but not yet crossed
-  std::size_t skippedCells = 0;                ///< crossed cells whose cut pattern is not supported
+  std::size_t skippedCells = 0;                ///< cells whose cut pattern was not supported, first time only
   std::size_t sliverCells = 0;                 ///< cells too thin to split again, cut along their faces instead
   std::size_t frontCells = 0;                  ///< cells split at a front (split mode)
   std::size_t frontSnaps = 0;                  ///< vertices a front passed too close to, taken onto it
