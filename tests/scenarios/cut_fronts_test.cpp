@@ -60,6 +60,29 @@ TEST(CutFronts, ObliqueScenarioAtHalfMillimetreCellsCutsEveryCellTheBladeReaches
   EXPECT_NEAR(r.topology.massG, r.topology.massInitialG, 1e-9 * r.topology.massInitialG);
 }
 
+TEST(CutFronts, ScalpIncisionOnAnMriHeadMeetsTheSplitModeBounds) {
+  // Real anatomy: a 3 mm scalp incision over the curved top of an MRI head, at 1 and 0.5 mm.
+  if (!fs::exists("/usr/share/mricron/templates/ch2.nii.gz"))
+    GTEST_SKIP() << "the ch2 template (Debian package mricron-data) is not installed";
+  struct Bound {
+    const char* spacing;
+    double meanAbs, maxAbs, uncut;
+  };
+  for (const Bound& b : {Bound{"1", 0.1, 0.3, 0.02}, Bound{"0.5", 0.05, 0.15, 0.01}}) {
+    SCOPED_TRACE(std::string("cells of ") + b.spacing + " mm");
+    const RunReport r = runCutOnly("scalp-mri", {std::string("simulation.spacing_mm=") + b.spacing}, b.spacing);
+    ASSERT_TRUE(r.cut.fidelity);
+    ASSERT_TRUE(r.cut.accuracy);
+    const DepthError& e = r.cut.accuracy->depthError;
+    EXPECT_GE(e.stations, 30u);
+    EXPECT_LE(e.meanAbsMm, b.meanAbs);
+    EXPECT_LE(e.maxAbsMm, b.maxAbs);
+    EXPECT_LE(uncutArea(*r.cut.fidelity).fraction, b.uncut);
+    EXPECT_GE(r.cut.accuracy->score, 97.0);
+    EXPECT_TRUE(r.topology.valid);
+  }
+}
+
 TEST(CutFronts, ExcisionWedgeComesFreeAndIsRemoved) {
   // The two inclined cuts cross 4 mm under the skin at y = 0: the wedge between them, 6 mm
   // wide at the skin and 30 mm long between the end caps, holds 0.5 x 6 x 4 x 30 = 360 mm^3.
