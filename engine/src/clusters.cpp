@@ -4,6 +4,8 @@
 #include <cmath>
 #include <deque>
 #include <limits>
+#include <queue>
+#include <unordered_map>
 #include <sstream>
 
 #include <Eigen/Eigenvalues>
@@ -285,6 +287,79 @@ std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::u
   for (std::uint32_t c : cells) state[c] = 0;
   // Pieces come out ordered by their smallest cell (each starts at its smallest unreached one).
   return pieces;
+}
+
+namespace {
+
+constexpr std::size_t kMinFarCells = 8;
+
+Eigen::Vector3d restCentroid(const BodyDef& body, std::uint32_t c) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
+  for (std::uint32_t k = b; k < e; ++k) sum += body.restPositions[body.cellParticles[k]];
+  return e > b ? Eigen::Vector3d(sum / static_cast<double>(e - b)) : sum;
+}
+
+/// Within one connected piece: the cells within the detour bound of the source (Dijkstra
+/// through the graph) and the others.
+void splitByDetour(const BodyDef& body, const CellGraph& graph, const std::vector<std::uint32_t>& piece,
+                   std::uint32_t source, double detour, double slack, std::vector<std::uint32_t>& near,
+                   std::vector<std::uint32_t>& far) {
+  std::unordered_map<std::uint32_t, std::uint32_t> local;
+  local.reserve(piece.size() * 2);
+  for (std::uint32_t i = 0; i < piece.size(); ++i) local.emplace(piece[i], i);
+  std::vector<Eigen::Vector3d> centre(piece.size());
+  for (std::size_t i = 0; i < piece.size(); ++i) centre[i] = restCentroid(body, piece[i]);
+  std::vector<double> dist(piece.size(), std::numeric_limits<double>::infinity());
+  using Item = std::pair<double, std::uint32_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  const std::uint32_t s = local.at(source);
+  dist[s] = 0.0;
+  heap.push({0.0, s});
+  while (!heap.empty()) {
+    const auto [d, i] = heap.top();
+    heap.pop();
+    if (d > dist[i]) continue;
+    const std::uint32_t c = piece[i];
+    for (std::uint32_t t = graph.rows.begin(c); t < graph.rows.end(c); ++t) {
+      const auto it = local.find(graph.neighbours[t]);
+      if (it == local.end()) continue;
+      const double nd = d + (centre[it->second] - centre[i]).norm();
+      if (nd < dist[it->second]) {
+        dist[it->second] = nd;
+        heap.push({nd, it->second});
+      }
+    }
+  }
+  for (std::size_t i = 0; i < piece.size(); ++i)
+    (dist[i] <= detour * (centre[i] - centre[s]).norm() + slack ? near : far).push_back(piece[i]);
+}
+
+} // namespace
+
+std::vector<std::vector<std::uint32_t>> piecesAroundCuts(const BodyDef& body, const CellGraph& graph,
+                                                         const std::vector<std::uint32_t>& cells,
+                                                         std::uint32_t seed, double detour, double slack) {
+  std::vector<std::vector<std::uint32_t>> out;
+  for (const auto& piece : connectedPieces(cells, graph)) {
+    const std::uint32_t source = std::binary_search(piece.begin(), piece.end(), seed) ? seed : piece.front();
+    std::vector<std::uint32_t> near, far;
+    splitByDetour(body, graph, piece, source, detour, slack, near, far);
+    // A far part of a few cells is a sliver behind the cut's end: too thin to fit on its own,
+    // it stays with the near part.
+    std::vector<std::vector<std::uint32_t>> parts;
+    for (auto& rest : connectedPieces(far, graph)) {
+      if (rest.size() >= kMinFarCells) {
+        parts.push_back(std::move(rest));
+      } else {
+        near.insert(near.end(), rest.begin(), rest.end());
+      }
+    }
+    std::sort(near.begin(), near.end());
+    out.push_back(std::move(near));
+    for (auto& part : parts) out.push_back(std::move(part));
+  }
+  return out;
 }
 
 std::vector<std::uint32_t> cellsParticles(const BodyDef& body,

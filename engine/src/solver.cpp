@@ -153,6 +153,7 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   for (std::size_t p = 0; p < fitMass_.size(); ++p) fitMass_[p] = fitMassOf(body_->masses[p]);
   const ClusterLayout layout = seedClusters(*body_, graph_, options_.clusters);
   radius_ = layout.radius;
+  cellSize_ = characteristicCellSize(*body_);
   buildClustersFromLayout(layout);
   mls_ = MlsModel(*body_, options_.mls);
   countNewMlsClamps(nullptr);

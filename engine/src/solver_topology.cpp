@@ -223,7 +223,10 @@ void Solver::rebuildTouchedClusters(const TopologyChange& change, const ChangeIn
         if (out.massChanged) refreshClusterMasses(c, &out.clamps);
         continue;
       }
-      const auto pieces = connectedPieces(cells, graph_);
+      // Pieces that do not reach around a cut: cells the seed reaches only by a detour
+      // (a path 1.25 times the straight distance plus half a cell) leave the cluster, so a cut
+      // that ends inside it does not stay held shut by it.
+      const auto pieces = piecesAroundCuts(*body_, graph_, cells, c.seedCell, 1.25, 0.5 * cellSize_);
       for (const auto& piece : pieces)
         out.pieces.push_back(pieceOf(c, piece, change, index, pieces.size() == 1, &out.clamps));
     }

@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 
 #include "incise/base/error.h"
+#include "incise/engine/cutter.h"
 #include "incise/engine/lattice_body.h"
+#include "test_slab.h"
 
 namespace incise::engine {
 namespace {
@@ -109,6 +111,51 @@ TEST(ConnectedPieces, SplitDisjointSets) {
   ASSERT_EQ(pieces.size(), 2u);
   EXPECT_EQ(pieces[0], (std::vector<std::uint32_t>{0, 1}));
   EXPECT_EQ(pieces[1], (std::vector<std::uint32_t>{3, 4}));
+}
+
+TEST(PiecesAroundCuts, CellsAcrossACutThatEndsInsideTheSetLeaveIt) {
+  // A 10 x 4 x 6 slab cut from its top (z = 6) down to z = 2.5 at x = 5.5, off the lattice.
+  TissueMap map = testing::slab(10, 4, 6);
+  Cutter cutter(map, CutSettings{});
+  const Eigen::Vector3d a(5.5, -1, 7), b(5.5, 5, 7), c(5.5, 5, 2.5), d(5.5, -1, 2.5);
+  cutter.cut({SweptTriangle{a, b, c}, SweptTriangle{a, c, d}});
+  const BodyDef& body = map.body();
+  const CellGraph g = buildCellGraph(body);
+  const auto centroids = cellCentroids(body);
+  // Every cell within 4 mm of a seed just left of the cut near the top: one connected set
+  // (joined under the cut's floor).
+  std::uint32_t seed = 0;
+  const Eigen::Vector3d at(4.5, 2.5, 5.5);
+  for (std::uint32_t k = 0; k < centroids.size(); ++k)
+    if ((centroids[k] - at).norm() < (centroids[seed] - at).norm()) seed = k;
+  std::vector<std::uint32_t> cells;
+  for (std::uint32_t k = 0; k < centroids.size(); ++k)
+    if ((centroids[k] - centroids[seed]).norm() <= 4.0) cells.push_back(k);
+  ASSERT_EQ(connectedPieces(cells, g).size(), 1u);
+  const auto pieces = piecesAroundCuts(body, g, cells, seed, 1.25, 0.5);
+  ASSERT_GE(pieces.size(), 2u);
+  ASSERT_TRUE(std::binary_search(pieces[0].begin(), pieces[0].end(), seed));
+  // The seed's piece holds no cell across the cut above its floor; the cells there, right
+  // of the cut and above z = 3.5, are all in other pieces.
+  std::size_t across = 0;
+  for (std::uint32_t k : cells)
+    if (centroids[k].x() > 5.5 && centroids[k].z() > 3.5) {
+      ++across;
+      EXPECT_FALSE(std::binary_search(pieces[0].begin(), pieces[0].end(), k)) << "cell " << k;
+    }
+  EXPECT_GT(across, 8u);
+  std::size_t total = 0;
+  for (const auto& p : pieces) total += p.size();
+  EXPECT_EQ(total, cells.size());
+  // Without the cut the same set is one piece.
+  TissueMap whole = testing::slab(10, 4, 6);
+  const CellGraph gw = buildCellGraph(whole.body());
+  const auto cw = cellCentroids(whole.body());
+  std::vector<std::uint32_t> wholeCells;
+  for (std::uint32_t k = 0; k < cw.size(); ++k)
+    if ((cw[k] - centroids[seed]).norm() <= 4.0) wholeCells.push_back(k);
+  ASSERT_TRUE(std::binary_search(wholeCells.begin(), wholeCells.end(), seed));
+  EXPECT_EQ(piecesAroundCuts(whole.body(), gw, wholeCells, seed, 1.25, 0.5).size(), 1u);
 }
 
 TEST(Degenerate, FlatLineAndTinySetsCannotDefineARotation) {

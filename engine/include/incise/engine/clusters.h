@@ -100,6 +100,17 @@ std::vector<std::uint32_t> growCluster(const BodyDef& body, const CellGraph& gra
 std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::uint32_t>& cells,
                                                         const CellGraph& graph);
 
+/// Splits a set of cells into pieces that do not reach around a cut: its connected pieces,
+/// and within each the cells reached from `seed` (or the piece's first cell) only by a detour,
+/// a path through the graph longer than `detour` times the straight distance plus `slack` mm
+/// (centroid to centroid, rest positions). Those cells form further pieces, so a cluster never
+/// holds the two sides of a cut that ends inside it. Deterministic.
+/// @param[in] cells sorted cell ids
+/// @return the pieces, each sorted: each connected piece's near part, then its far parts
+std::vector<std::vector<std::uint32_t>> piecesAroundCuts(const BodyDef& body, const CellGraph& graph,
+                                                         const std::vector<std::uint32_t>& cells,
+                                                         std::uint32_t seed, double detour, double slack);
+
 /// The sorted, unique particles used by a set of cells.
 std::vector<std::uint32_t> cellsParticles(const BodyDef& body,
                                           const std::vector<std::uint32_t>& cells);

@@ -403,6 +403,7 @@ private:
   TopologyStats topoStats_;
   std::vector<std::string> warnings_;
   double radius_ = 0.0;
+  double cellSize_ = 1.0; // characteristicCellSize of the body at construction, mm
   double speedLimit_ = 0.0;
   double energy0_ = 0.0;
   double time_ = 0.0;
