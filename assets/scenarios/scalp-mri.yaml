@@ -18,7 +18,9 @@ volume:
 tissues:
   - name: scalp
     iso: 20
-    material: {preset: skin, prestrain: 0.03}
+    # Under 10 % tension along the skin wherever it faces (the direction across the skin is
+    # the volume's gradient), none through it, so the incision gapes as skin does.
+    material: {preset: skin, prestrain_along_surface: 0.1}
 
 simulation:
   spacing_mm: 1

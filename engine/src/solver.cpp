@@ -75,6 +75,9 @@ void validateMaterial(const Material& m, std::size_t t) {
   for (int a = 0; a < 3; ++a)
     if (!(m.prestrain[a] >= 0.0 && m.prestrain[a] < 0.5))
       bad("prestrain", m.prestrain[a], "[0, 0.5) on each axis", "skin uses about 0.05..0.2");
+  if (!(m.prestrainAlongSurface >= 0.0 && m.prestrainAlongSurface + m.prestrain.maxCoeff() < 0.5))
+    bad("prestrainAlongSurface", m.prestrainAlongSurface, "[0, 0.5) together with each axis of prestrain",
+        "skin uses about 0.05..0.2, with prestrain 0");
   if (!(m.yield >= 0.0) || !std::isfinite(m.yield))
     bad("yield", m.yield, "[0, inf)", "use 0..0.15");
   if (!(m.creep >= 0.0) || !std::isfinite(m.creep))
@@ -144,6 +147,14 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
     : body_(&body), materials_(body.materials), options_(options) {
   validateOptions(options_);
   validateBody(*body_);
+  const std::size_t normals = options_.cellSurfaceNormals.size();
+  if (normals != 0 && normals != body_->cellCount())
+    throw InputError("solver options: cellSurfaceNormals has " + std::to_string(normals) + " entries for " +
+                     std::to_string(body_->cellCount()) + " cells; give one per cell or none");
+  for (std::size_t t = 0; t < materials_.size(); ++t)
+    if (materials_[t].prestrainAlongSurface > 0.0 && normals == 0)
+      throw InputError("body " + materialLabel(materials_[t], t) +
+                       ": prestrainAlongSurface needs the cells' surface normals (cellSurfaceNormals)");
   graph_ = buildCellGraph(*body_);
   particleCells_ = particleCellIncidence(*body_);
   double total = 0.0;
@@ -216,6 +227,7 @@ void Solver::buildClustersFromLayout(const ClusterLayout& layout) {
     c.cells = layout.cells[k];
     c.seedCell = layout.seedCell[k];
     c.tissue = body_->cellTissue[c.seedCell];
+    c.surfaceNormal = meanSurfaceNormal(c.cells);
     finishCluster(c, [&](std::uint32_t p) { return body_->restPositions[p]; });
     clusters_.push_back(std::move(c));
   }
@@ -241,6 +253,32 @@ void Solver::finishCluster(Cluster& c, const std::function<Eigen::Vector3d(std::
   c.degenerate = isDegeneratePointSet(c.restPos, options_.clusters.degenerateRatio);
 }
 
+Eigen::Vector3d Solver::meanSurfaceNormal(const std::vector<std::uint32_t>& cells) const {
+  // Normals of one surface may come with either sign: each is turned to agree with the sum so
+  // far (in cell order, so the result does not depend on threads).
+  if (options_.cellSurfaceNormals.empty()) return Eigen::Vector3d::Zero();
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (std::uint32_t c : cells) {
+    if (c >= options_.cellSurfaceNormals.size()) continue;
+    const Eigen::Vector3d& n = options_.cellSurfaceNormals[c];
+    if (!n.allFinite()) continue;
+    sum += sum.dot(n) < 0.0 ? Eigen::Vector3d(-n) : n;
+  }
+  const double len = sum.norm();
+  return len > 0.0 ? Eigen::Vector3d(sum / len) : Eigen::Vector3d::Zero();
+}
+
+Eigen::Matrix3d Solver::shrinkOf(const Cluster& c) const {
+  // S = diag(1 - prestrain) - t (I - n n^T): the rest shape shrunk per axis, and by t across
+  // the plane of the surface (none where the cluster has no surface normal).
+  const Material& m = materials_[c.tissue];
+  Eigen::Matrix3d s = (Eigen::Vector3d::Ones() - m.prestrain).asDiagonal();
+  if (m.prestrainAlongSurface > 0.0 && c.surfaceNormal.squaredNorm() > 0.0)
+    s -= m.prestrainAlongSurface *
+         (Eigen::Matrix3d::Identity() - c.surfaceNormal * c.surfaceNormal.transpose());
+  return s;
+}
+
 void Solver::refreshClusterMasses(Cluster& c, std::size_t* outClamps) {
   // Everything that depends on the members' fit masses: mass, centre, offsets, A_qq.
   const std::size_t n = c.particles.size();
@@ -254,8 +292,8 @@ void Solver::refreshClusterMasses(Cluster& c, std::size_t* outClamps) {
   }
   if (c.mass > 0.0) centre /= c.mass;
   c.restCentre = centre;
-  const Eigen::Vector3d shrink = Eigen::Vector3d::Ones() - materials_[c.tissue].prestrain;
-  for (std::size_t k = 0; k < n; ++k) c.q[k] = shrink.cwiseProduct(c.restPos[k] - centre);
+  c.shrink = shrinkOf(c);
+  for (std::size_t k = 0; k < n; ++k) c.q[k] = c.shrink * (c.restPos[k] - centre);
   // Until the memberships give the partition weights, every member counts whole.
   c.wm.resize(n);
   for (std::size_t k = 0; k < n; ++k) c.wm[k] = fitMass_[c.particles[k]];
@@ -582,7 +620,8 @@ void Solver::setMaterial(std::size_t tissue, const Material& material) {
                      std::to_string(materials_.size()) + " materials)");
   validateMaterial(material, tissue);
   weightsStale_ = true; // the stiffness follows the modulus
-  const bool prestrainChanged = material.prestrain != materials_[tissue].prestrain;
+  const bool prestrainChanged = material.prestrain != materials_[tissue].prestrain ||
+                                material.prestrainAlongSurface != materials_[tissue].prestrainAlongSurface;
   materials_[tissue] = material;
   if (prestrainChanged)
     for (auto& c : clusters_)
@@ -1348,7 +1387,7 @@ std::vector<double> Solver::strain() const {
 
 std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
   // Each cluster's affine fit of the current positions, F_c = A_pq A_qq^-1, maps the
-  // prestrained offsets q = S (r - c), S = diag(1 - prestrain); F_c S maps the rest offsets. A particle's F blends its clusters' with the partition weights: the gradient at
+  // prestrained offsets q = S (r - c), S the cluster's shrink (shrinkOf); F_c S maps the rest offsets. A particle's F blends its clusters' with the partition weights: the gradient at
   // the scale the solver resolves. (Neighbouring particles in different clusters follow
   // different goals, most of all under prestrain, so a gradient over one ring of neighbours
   // reads those sub-cluster offsets as strains far above 1.) Particles in no cluster take the
@@ -1361,8 +1400,7 @@ std::vector<Eigen::Matrix3d> Solver::deformationGradients() const {
       const Cluster& c = clusters_[ci];
       if (c.particles.empty() || !(c.massW > 0.0)) continue;
       Eigen::Vector3d centre;
-      const Eigen::Vector3d shrink = Eigen::Vector3d::Ones() - materials_[c.tissue].prestrain;
-      fc[ci] = currentApq(c, centre) * c.aqqInv * shrink.asDiagonal();
+      fc[ci] = currentApq(c, centre) * c.aqqInv * c.shrink;
     }
   });
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 1024), [&](const auto& r) {

@@ -318,6 +318,7 @@ Solver::Cluster Solver::pieceOf(const Cluster& c, const std::vector<std::uint32_
   Cluster n;
   n.cells = piece;
   n.tissue = c.tissue;
+  n.surfaceNormal = c.surfaceNormal;
   n.seedCell = std::binary_search(piece.begin(), piece.end(), c.seedCell) && !scratch_.removed[c.seedCell]
                    ? c.seedCell
                    : piece.front();
@@ -658,6 +659,7 @@ void Solver::startRecluster(std::size_t ci) {
   Cluster fresh;
   fresh.seedCell = clusters_[ci].seedCell;
   fresh.tissue = clusters_[ci].tissue;
+  fresh.surfaceNormal = clusters_[ci].surfaceNormal;
   fresh.cells = growCluster(*body_, graph_, centroids, fresh.seedCell, radius_);
   finishCluster(fresh, embedded);
   if (fresh.degenerate) {

@@ -17,7 +17,9 @@
 #include <set>
 
 #include <Eigen/Dense>
+#include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 
 #include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
@@ -293,10 +295,39 @@ engine::SimulationOptions simulationOptions(const Scenario& sc, const StagePlan&
   return o;
 }
 
+/// Per cell, the gradient of the volume's values at its centroid (central differences a cell
+/// apart): across the tissue's surfaces, for prestrain along the surface.
+std::vector<Eigen::Vector3d> cellSurfaceNormals(const engine::BodyDef& body, const volumes::SampledField& field,
+                                                double h) {
+  std::vector<Eigen::Vector3d> out(body.cellCount(), Eigen::Vector3d::Zero());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 256), [&](const auto& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c) {
+      Eigen::Vector3d x = Eigen::Vector3d::Zero();
+      const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
+      for (std::uint32_t k = b; k < e; ++k) x += body.restPositions[body.cellParticles[k]];
+      if (e == b) continue;
+      x /= double(e - b);
+      for (int a = 0; a < 3; ++a) {
+        Eigen::Vector3d lo = x, hi = x;
+        lo[a] -= h;
+        hi[a] += h;
+        out[c][a] = double(volumes::sampleAt(field, {hi.x(), hi.y(), hi.z()})) -
+                    double(volumes::sampleAt(field, {lo.x(), lo.y(), lo.z()}));
+      }
+    }
+  });
+  return out;
+}
+
 std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const StagePlan& plan, const Scene& scene,
                                                    engine::TissueMap map, RunReport& report) {
   const auto t0 = Clock::now();
-  auto sim = std::make_unique<engine::Simulation>(std::move(map), simulationOptions(sc, plan));
+  engine::SimulationOptions options = simulationOptions(sc, plan);
+  const auto& materials = map.body().materials;
+  if (options.physics && std::any_of(materials.begin(), materials.end(),
+                                     [](const engine::Material& m) { return m.prestrainAlongSurface > 0.0; }))
+    options.physics->cellSurfaceNormals = cellSurfaceNormals(map.body(), scene.field, scene.cellSize);
+  auto sim = std::make_unique<engine::Simulation>(std::move(map), options);
   if (const engine::Solver* solver = sim->solver()) {
     sim->setPins(pinGroups(sc, sim->map().body(), scene.lattice, report));
     for (const auto& w : solver->warnings())

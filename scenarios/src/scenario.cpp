@@ -361,6 +361,19 @@ void readPrestrain(Checker& c, const TreeNode& n, const std::string& path, engin
   }
 }
 
+void readPrestrainAlongSurface(Checker& c, const TreeNode& n, const std::string& path, engine::Material& m) {
+  const TreeNode* p = n.find("prestrain_along_surface");
+  if (!p)
+    return;
+  const std::string pp = join(path, "prestrain_along_surface");
+  if (auto v = c.number(*p, pp, Range{0, 0.5, false, true})) {
+    m.prestrainAlongSurface = *v;
+    if (*v + m.prestrain.maxCoeff() >= 0.5)
+      c.error(*p, pp + " plus the largest prestrain must stay below 0.5, got " + incise::fmt(*v) + " + " +
+                      incise::fmt(m.prestrain.maxCoeff()) + "; lower one of them");
+  }
+}
+
 void readMaterial(Checker& c, const TreeNode& n, const std::string& path, engine::Material& m) {
   if (n.kind == Kind::Scalar) { // a preset's name
     if (auto k = c.choice(n, path, scenarios::materialPresetNames()))
@@ -370,7 +383,8 @@ void readMaterial(Checker& c, const TreeNode& n, const std::string& path, engine
   if (!c.isMap(n, path))
     return;
   c.checkKeys(n, path, {"preset", "density_kg_m3", "youngs_modulus_kpa", "poisson_ratio", "viscosity_pa_s",
-                        "prestrain", "plasticity", "stiffness", "damping", "density", "edge_stiffness"});
+                        "prestrain", "prestrain_along_surface", "plasticity", "stiffness", "damping", "density",
+                        "edge_stiffness"});
   refuseOldMaterialKeys(c, n, path);
   if (const TreeNode* pr = n.find("preset"))
     if (auto k = c.choice(*pr, join(path, "preset"), scenarios::materialPresetNames()))
@@ -383,6 +397,7 @@ void readMaterial(Checker& c, const TreeNode& n, const std::string& path, engine
   c.num(n, "poisson_ratio", path, m.poissonRatio, closed(0, 0.49));
   c.num(n, "viscosity_pa_s", path, m.viscosity, closed(0, 1e5));
   readPrestrain(c, n, path, m);
+  readPrestrainAlongSurface(c, n, path, m);
   if (const TreeNode* p = n.find("plasticity")) {
     const std::string pp = join(path, "plasticity");
     if (c.isMap(*p, pp)) {

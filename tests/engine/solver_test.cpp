@@ -304,6 +304,50 @@ TEST(Solver, PrestrainMakesACutGape) {
   EXPECT_GT(gap, 0.5); // about prestrain * half length on each side
 }
 
+TEST(Solver, PrestrainAlongTheSurfaceIsPrestrainInThePlaneOfItsNormal) {
+  // A free block with its surface normal along one axis behaves exactly like per-axis
+  // prestrain on the other two; with no normals the material is refused.
+  const std::array<int, 3> dims{6, 4, 3};
+  auto run = [&](const Material& m, const Eigen::Vector3d& normal) {
+    const BodyDef body = makeLatticeBody(dims, 1.0, m);
+    SolverOptions o = noGravity();
+    o.clusters.radius = 2.0;
+    if (normal.squaredNorm() > 0.0) o.cellSurfaceNormals.assign(body.cellCount(), normal);
+    Solver s(body, o);
+    for (int i = 0; i < 40; ++i) s.step();
+    return s.positions();
+  };
+  Material along;
+  along.prestrainAlongSurface = 0.15;
+  for (int axis = 0; axis < 3; ++axis) {
+    Material perAxis;
+    perAxis.prestrain = Eigen::Vector3d::Constant(0.15);
+    perAxis.prestrain[axis] = 0.0;
+    // Normals of either sign and any length.
+    const Eigen::Vector3d n = (axis == 1 ? -2.5 : 1.0) * Eigen::Vector3d::Unit(axis);
+    const auto a = run(along, n), b = run(perAxis, Eigen::Vector3d::Zero());
+    ASSERT_EQ(a.size(), b.size());
+    double worst = 0.0, spread = 0.0;
+    for (std::size_t p = 0; p < a.size(); ++p) {
+      worst = std::max(worst, (a[p] - b[p]).norm());
+      spread = std::max(spread, std::abs(a[p][axis] - a[0][axis]));
+    }
+    EXPECT_LT(worst, 1e-9) << "axis " << axis;
+    EXPECT_GT(spread, 1.0); // the block is still there and not collapsed across the normal
+  }
+  const BodyDef body = makeLatticeBody(dims, 1.0, along);
+  EXPECT_THROW(Solver(body, noGravity()), InputError);
+  SolverOptions wrong = noGravity();
+  wrong.cellSurfaceNormals.assign(3, Eigen::Vector3d::UnitZ());
+  EXPECT_THROW(Solver(body, wrong), InputError);
+  Material tooMuch = along;
+  tooMuch.prestrain = Eigen::Vector3d(0.4, 0, 0);
+  SolverOptions ok = noGravity();
+  ok.cellSurfaceNormals.assign(body.cellCount(), Eigen::Vector3d::UnitZ());
+  const BodyDef tooMuchBody = makeLatticeBody(dims, 1.0, tooMuch);
+  EXPECT_THROW(Solver(tooMuchBody, ok), InputError);
+}
+
 TEST(Solver, TopologyChangeSplitsClustersAlongTheCut) {
   BodyDef body = makeLatticeBody({8, 3, 3}, 1.0);
   SolverOptions o;

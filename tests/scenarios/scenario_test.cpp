@@ -472,6 +472,17 @@ TEST(Scenario, TargetInsideVolume) {
   EXPECT_THROW(checkTargetInside(s, shallow), incise::InputError); // bottoms at z = 18
 }
 
+TEST(Scenario, PrestrainAlongTheSurfaceIsReadAndBounded) {
+  const Scenario s = parse(withLine(7, "    material: {youngs_modulus_kpa: 50, prestrain_along_surface: 0.1}"));
+  EXPECT_DOUBLE_EQ(s.tissues[0].material.prestrainAlongSurface, 0.1);
+  const auto errors = errorsOf(withLine(7, "    material: {prestrain: 0.3, prestrain_along_surface: 0.25}"));
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_NE(errors[0].find("tissues[0].material.prestrain_along_surface plus the largest prestrain must stay below "
+                           "0.5, got 0.25 + 0.3; lower one of them"),
+            std::string::npos)
+      << errors[0];
+}
+
 TEST(Scenario, APathAlongTheDepthDirectionIsRefused) {
   // Depth is measured along depth_direction: a segment that runs down it has no depth.
   EXPECT_EQ(errorsOf(withLine(20, "  path: [[0, 0, 20], [0.1, 0, 15]]"))[0],

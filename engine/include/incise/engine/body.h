@@ -26,6 +26,10 @@ struct Material {
   /// Rest-shape shrink fraction per world axis (x, y, z), each in [0, 0.5): tissue under
   /// tension along the axes whose entry is above 0 (skin along the skin, not through it).
   Eigen::Vector3d prestrain = Eigen::Vector3d::Zero();
+  /// Rest-shape shrink fraction in the plane of the tissue's outer surface, [0, 0.5) together
+  /// with each axis of prestrain: skin under tension along the skin wherever it faces, none
+  /// through it. Needs the cells' surface normals (SolverOptions::cellSurfaceNormals).
+  double prestrainAlongSurface = 0.0;
   double yield = 0.0;           ///< plastic yield strain, >= 0 (0 with creep 0: elastic)
   /// Plastic flow rate, 1/s, >= 0: the fraction of the strain beyond the yield that turns
   /// plastic per second (per substep of length h: creep * h, at most all of it), so the flow

@@ -108,6 +108,11 @@ struct SolverOptions {
   /// change touched (true), or rebuilt over the whole body (false; the reference the
   /// incremental update is tested against). Both give the same clusters and state.
   bool incrementalTopology = true;
+  /// Per cell of the body at construction, the direction across the tissue's outer surface
+  /// there (any length; zero where it is not known, for example the gradient of the volume's
+  /// values). Each cluster takes the mean over its cells, and keeps it through cuts. Needed by
+  /// Material::prestrainAlongSurface; empty otherwise.
+  std::vector<Eigen::Vector3d> cellSurfaceNormals;
 };
 
 /// Clustered shape matching solver for one body. Construction validates the body and options
@@ -239,6 +244,8 @@ private:
     std::vector<Eigen::Vector3d> restPos;  // rest (or embedded) position per member, mm
     std::uint32_t seedCell = 0;
     std::uint8_t tissue = 0;
+    Eigen::Vector3d surfaceNormal = Eigen::Vector3d::Zero(); // unit, or zero where unknown
+    Eigen::Matrix3d shrink = Eigen::Matrix3d::Identity();    // rest offsets q = shrink (r - c)
     double mass = 0.0;
     Eigen::Vector3d restCentre = Eigen::Vector3d::Zero();
     std::vector<double> wm;                // W per member: partition weight times fit mass
@@ -286,6 +293,8 @@ private:
   void buildClustersFromLayout(const ClusterLayout& layout);
   // outClamps: where to count A_qq clamps (null: the counters), for parallel callers.
   void finishCluster(Cluster& c, const RestLookup& restOf, std::size_t* outClamps = nullptr);
+  Eigen::Vector3d meanSurfaceNormal(const std::vector<std::uint32_t>& cells) const;
+  Eigen::Matrix3d shrinkOf(const Cluster& c) const;
   // The part of finishCluster that depends on fit masses (same members, same rest shape).
   void refreshClusterMasses(Cluster& c, std::size_t* outClamps);
   /// Mass, centre, A_qq and stiffness of @p c from its member weights c.wm; returns the
