@@ -5,7 +5,6 @@
 #include <deque>
 #include <limits>
 #include <queue>
-#include <unordered_map>
 #include <sstream>
 
 #include <Eigen/Eigenvalues>
@@ -291,7 +290,7 @@ std::vector<std::vector<std::uint32_t>> connectedPieces(const std::vector<std::u
 
 namespace {
 
-constexpr std::size_t kMinFarCells = 8;
+constexpr std::size_t kMinFarCells = 27;
 
 Eigen::Vector3d restCentroid(const BodyDef& body, std::uint32_t c) {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -305,15 +304,18 @@ Eigen::Vector3d restCentroid(const BodyDef& body, std::uint32_t c) {
 void splitByDetour(const BodyDef& body, const CellGraph& graph, const std::vector<std::uint32_t>& piece,
                    std::uint32_t source, double detour, double slack, std::vector<std::uint32_t>& near,
                    std::vector<std::uint32_t>& far) {
-  std::unordered_map<std::uint32_t, std::uint32_t> local;
-  local.reserve(piece.size() * 2);
-  for (std::uint32_t i = 0; i < piece.size(); ++i) local.emplace(piece[i], i);
+  // Local index of each cell of the piece in a per-thread table over all cells (kNotIn
+  // elsewhere), cleared again on the way out.
+  constexpr std::uint32_t kNotIn = std::numeric_limits<std::uint32_t>::max();
+  thread_local std::vector<std::uint32_t> local;
+  if (local.size() < graph.rows.rows()) local.resize(graph.rows.rows(), kNotIn);
+  for (std::uint32_t i = 0; i < piece.size(); ++i) local[piece[i]] = i;
   std::vector<Eigen::Vector3d> centre(piece.size());
   for (std::size_t i = 0; i < piece.size(); ++i) centre[i] = restCentroid(body, piece[i]);
   std::vector<double> dist(piece.size(), std::numeric_limits<double>::infinity());
   using Item = std::pair<double, std::uint32_t>;
   std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
-  const std::uint32_t s = local.at(source);
+  const std::uint32_t s = local[source];
   dist[s] = 0.0;
   heap.push({0.0, s});
   while (!heap.empty()) {
@@ -322,15 +324,16 @@ void splitByDetour(const BodyDef& body, const CellGraph& graph, const std::vecto
     if (d > dist[i]) continue;
     const std::uint32_t c = piece[i];
     for (std::uint32_t t = graph.rows.begin(c); t < graph.rows.end(c); ++t) {
-      const auto it = local.find(graph.neighbours[t]);
-      if (it == local.end()) continue;
-      const double nd = d + (centre[it->second] - centre[i]).norm();
-      if (nd < dist[it->second]) {
-        dist[it->second] = nd;
-        heap.push({nd, it->second});
+      const std::uint32_t j = local[graph.neighbours[t]];
+      if (j == kNotIn) continue;
+      const double nd = d + (centre[j] - centre[i]).norm();
+      if (nd < dist[j]) {
+        dist[j] = nd;
+        heap.push({nd, j});
       }
     }
   }
+  for (std::uint32_t c : piece) local[c] = kNotIn;
   for (std::size_t i = 0; i < piece.size(); ++i)
     (dist[i] <= detour * (centre[i] - centre[s]).norm() + slack ? near : far).push_back(piece[i]);
 }
