@@ -188,7 +188,8 @@ json toJson(const RunReport& r) {
   if (r.wound) {
     const WoundSection& w = *r.wound;
     j["wound"] = {{"stations", w.stations}, {"gape_mean_mm", w.meanMm}, {"gape_max_mm", w.maxMm},
-                  {"gape_mid_mm", w.midMm}, {"arc_mm", w.arcMm}, {"gape_mm", w.gapeMm}};
+                  {"gape_mid_mm", w.midMm}, {"arc_mm", w.arcMm}, {"gape_mm", w.gapeMm},
+                  {"sag_p95_mm", w.sagP95Mm}, {"sag_max_mm", w.sagMaxMm}, {"sag_vertices", w.sagVertices}};
   }
   const TopologySection& t = r.topology;
   j["topology"] = {{"cells", t.cells},

@@ -254,7 +254,10 @@ std::string metricTables(const RunReport& r) {
     if (const auto& w = r.wound)
       o << row("wound gape at the skin mean / max / mid-length",
                fmt(w->meanMm, 3, "mm") + " / " + fmt(w->maxMm, 3, "mm") + " / " + fmt(w->midMm, 3, "mm") + " (" +
-                   fmt(w->stations) + " stations)");
+                   fmt(w->stations) + " stations)")
+        << row("skin sag 5 to 20 mm from the path, 95th percentile / max",
+               fmt(w->sagP95Mm, 3, "mm") + " / " + fmt(w->sagMaxMm, 3, "mm") + " (" + fmt(w->sagVertices) +
+                   " vertices)");
   } else {
     o << row("accuracy", "no target in the scenario");
   }

@@ -38,6 +38,41 @@ std::vector<Lip> lips(const engine::SurfaceMesh& s) {
   return out;
 }
 
+double distanceToPath(const Eigen::Vector3d& x, const std::vector<Eigen::Vector3d>& path) {
+  double best = INFINITY;
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+    const Eigen::Vector3d e = path[i + 1] - path[i];
+    const double len2 = e.squaredNorm();
+    const double t = len2 > 0 ? std::clamp((x - path[i]).dot(e) / len2, 0.0, 1.0) : 0.0;
+    best = std::min(best, (x - (path[i] + t * e)).norm());
+  }
+  return best;
+}
+
+/// The sag of the skin 5 to 20 mm from the planned path (see WoundSection).
+void measureSag(const Target& target, const engine::SurfaceMesh& s, const std::vector<Eigen::Vector3d>& positions,
+                WoundSection& w) {
+  std::vector<std::uint8_t> skin(s.positions.size(), 0);
+  for (std::size_t t = 0; t < s.triangles.size(); ++t)
+    if (s.triangleTag[t] == std::uint8_t(engine::FaceTag::Surface))
+      for (std::uint32_t v : s.triangles[t]) skin[v] = 1;
+  std::vector<double> sag;
+  for (std::size_t v = 0; v < s.positions.size(); ++v) {
+    if (!skin[v] || s.vertexParticle[v] >= positions.size()) continue;
+    const double d = distanceToPath(s.positions[v], target.path);
+    if (d < 5.0 || d > 20.0) continue;
+    sag.push_back((positions[s.vertexParticle[v]] - s.positions[v]).dot(target.depthDirection));
+  }
+  w.sagVertices = sag.size();
+  if (sag.empty()) {
+    w.sagP95Mm = w.sagMaxMm = NAN;
+    return;
+  }
+  std::sort(sag.begin(), sag.end());
+  w.sagMaxMm = sag.back();
+  w.sagP95Mm = sag[std::min(sag.size() - 1, std::size_t(std::ceil(0.95 * double(sag.size()))) - 1)];
+}
+
 } // namespace
 
 WoundSection measureWound(const Target& target, const engine::SurfaceMesh& surface,
@@ -87,6 +122,7 @@ WoundSection measureWound(const Target& target, const engine::SurfaceMesh& surfa
   w.meanMm = w.stations ? total / double(w.stations) : NAN;
   w.maxMm = w.stations ? best : NAN;
   w.midMm = w.gapeMm.empty() ? NAN : w.gapeMm[w.gapeMm.size() / 2];
+  measureSag(target, surface, positions, w);
   return w;
 }
 

@@ -157,6 +157,13 @@ TEST(SceneConditions, AWoundUnderPrestrainGapes) {
   EXPECT_GT(w.meanMm, 0.05);
   EXPECT_GE(w.maxMm, w.meanMm);
   EXPECT_EQ(w.arcMm.size(), w.gapeMm.size());
+  // The skin around the wound: measured, and it sinks more under a stronger pull down.
+  EXPECT_GT(w.sagVertices, 50u);
+  EXPECT_GE(w.sagMaxMm, w.sagP95Mm);
+  const RunResult heavy = run(yaml, "wound-heavy", {"simulation.steps=70", "simulation.gravity=[0, 0, -200000]"});
+  ASSERT_EQ(heavy.exitCode, 0);
+  ASSERT_TRUE(heavy.report.wound.has_value());
+  EXPECT_GT(heavy.report.wound->sagP95Mm, w.sagP95Mm + 0.05);
 }
 
 TEST(SceneConditions, AnUnknownBoundaryIsRefusedWithTheChoices) {

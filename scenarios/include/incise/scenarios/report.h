@@ -103,6 +103,11 @@ struct WoundSection {
   double maxMm = 0;
   double midMm = 0;            ///< at the station nearest the path's middle (NaN if none there)
   std::size_t stations = 0;    ///< stations with a gape
+  /// Sag of the skin around the wound: displacement along the target's depth direction of the
+  /// skin vertices 5 to 20 mm from the planned path (rest coordinates), mm; positive sinks.
+  double sagP95Mm = 0;         ///< 95th percentile of the sag (NaN without such vertices)
+  double sagMaxMm = 0;         ///< largest sag
+  std::size_t sagVertices = 0; ///< vertices measured
 };
 
 struct TopologySection {
