@@ -17,6 +17,7 @@
 #include "incise/base/error.h"
 #include "incise/base/format.h"
 #include "incise/scenarios/materials.h"
+#include "incise/scenarios/scoring.h"
 #include "criteria_section.h"
 #include "recorded_section.h"
 #include "scenario_tree.h"
@@ -955,11 +956,9 @@ void readTarget(Context& ctx, const TreeNode& n) {
   if (!ok)
     return;
   // Depth is measured along depth_direction, so every segment must cross it clearly.
-  const double minSin = std::sin(10.0 * M_PI / 180.0);
   for (std::size_t i = 0; i + 1 < target.path.size(); ++i) {
     const Eigen::Vector3d seg = target.path[i + 1] - target.path[i];
-    const double len = seg.norm();
-    if (len > 0.0 && seg.cross(target.depthDirection).norm() < minSin * len)
+    if (seg.norm() > 0.0 && !depthDirectionCrosses(seg, target.depthDirection))
       c.error(pn->items[i + 1], at("target.path", i + 1) + ": the segment from the previous point runs "
                                 "within 10 degrees of target.depth_direction; depth along it is "
                                 "not defined there, so give a depth_direction across the path");

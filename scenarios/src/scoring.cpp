@@ -541,6 +541,10 @@ SurfaceDistance scoreFidelity(const TriangleSoup& achieved, const TriangleSoup& 
   return compareImpl(achieved, swept, options, nullptr);
 }
 
+bool depthDirectionCrosses(const Vector3d& segment, const Vector3d& direction) {
+  return segment.cross(direction).norm() >= std::sin(10.0 * M_PI / 180.0) * segment.norm() * direction.norm();
+}
+
 double pathLengthMm(const std::vector<Vector3d>& path) {
   double len = 0.0;
   for (std::size_t i = 1; i < path.size(); ++i)
@@ -603,10 +607,7 @@ AccuracyResult scoreAccuracy(const TriangleSoup& achieved, const PlannedIncision
     f.origin = plan.path[j];
     f.tangent = (plan.path[j + 1] - plan.path[j]).normalized();
     const Vector3d mean = dirs[j] + dirs[j + 1];
-    const Vector3d perp = mean - mean.dot(f.tangent) * f.tangent;
-    // Depth is measured along the inward direction, so it must cross the path clearly
-    // (sin 10 degrees); nearer to parallel, a small sideways step reads as a large depth.
-    if (!(perp.norm() >= std::sin(10.0 * M_PI / 180.0) * mean.norm()))
+    if (!depthDirectionCrosses(f.tangent, mean))
       throw InputError("incision inward direction near path segment " + std::to_string(j) +
                        " is within 10 degrees of the path; give a depth direction across the "
                        "path");

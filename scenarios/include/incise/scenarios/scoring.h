@@ -193,6 +193,11 @@ struct PlannedIncision {
   Eigen::Vector3d defaultInward{0.0, 0.0, -1.0}; ///< into the tissue; default: skin normal +z
 };
 
+/// True when a depth direction crosses a path segment clearly enough to measure depth along
+/// it: at least 10 degrees from the segment (depth is measured along the direction, so nearer
+/// to parallel a small step along the path reads as a large depth). Any lengths.
+bool depthDirectionCrosses(const Eigen::Vector3d& segment, const Eigen::Vector3d& direction);
+
 /// Length of a polyline, mm.
 double pathLengthMm(const std::vector<Eigen::Vector3d>& path);
 
@@ -273,9 +278,10 @@ struct AccuracyResult {
 /// Scores an achieved cut against the plan.
 ///
 /// Depth and length use the path frame of the segment nearest to each achieved triangle's
-/// centroid: arc length s (projection on the segment, not clamped at the path's two ends),
-/// depth (along the inward direction made perpendicular to the segment) and sideways offset
-/// (along the third axis). Each achieved triangle is clipped exactly against the station slabs
+/// centroid, an oblique frame: arc length s along the segment (not clamped at the path's two
+/// ends), depth along the segment's inward direction as given (the mean of its two points'; not
+/// made perpendicular to the segment, so the planned surface has exactly its planned depth) and
+/// sideways offset from the plane of the two. Each achieved triangle is clipped exactly against the station slabs
 /// and the lateral window, so the deepest point of a slab is exact for straight paths.
 /// Achieved length = max s - min s over the achieved cut that lies deeper than lengthDepthMm
 /// and within the lateral window (0 if none); gaps inside that extent are not subtracted.
