@@ -125,13 +125,17 @@ std::vector<std::uint32_t> updateCellGraph(const BodyDef& body, const TopologyCh
   return redo;
 }
 
+Eigen::Vector3d cellCentroid(const BodyDef& body, std::uint32_t c) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
+  for (std::uint32_t k = b; k < e; ++k) sum += body.restPositions[body.cellParticles[k]];
+  if (e > b) sum /= static_cast<double>(e - b);
+  return sum;
+}
+
 std::vector<Eigen::Vector3d> cellCentroids(const BodyDef& body) {
-  std::vector<Eigen::Vector3d> out(body.cellCount(), Eigen::Vector3d::Zero());
-  for (std::size_t c = 0; c < body.cellCount(); ++c) {
-    const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
-    for (std::uint32_t k = b; k < e; ++k) out[c] += body.restPositions[body.cellParticles[k]];
-    if (e > b) out[c] /= static_cast<double>(e - b);
-  }
+  std::vector<Eigen::Vector3d> out(body.cellCount());
+  for (std::size_t c = 0; c < body.cellCount(); ++c) out[c] = cellCentroid(body, static_cast<std::uint32_t>(c));
   return out;
 }
 
@@ -292,13 +296,6 @@ namespace {
 
 constexpr std::size_t kMinFarCells = 27;
 
-Eigen::Vector3d restCentroid(const BodyDef& body, std::uint32_t c) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
-  for (std::uint32_t k = b; k < e; ++k) sum += body.restPositions[body.cellParticles[k]];
-  return e > b ? Eigen::Vector3d(sum / static_cast<double>(e - b)) : sum;
-}
-
 /// Within one connected piece: the cells within the detour bound of the source (Dijkstra
 /// through the graph) and the others.
 void splitByDetour(const BodyDef& body, const CellGraph& graph, const std::vector<std::uint32_t>& piece,
@@ -311,7 +308,7 @@ void splitByDetour(const BodyDef& body, const CellGraph& graph, const std::vecto
   if (local.size() < graph.rows.rows()) local.resize(graph.rows.rows(), kNotIn);
   for (std::uint32_t i = 0; i < piece.size(); ++i) local[piece[i]] = i;
   std::vector<Eigen::Vector3d> centre(piece.size());
-  for (std::size_t i = 0; i < piece.size(); ++i) centre[i] = restCentroid(body, piece[i]);
+  for (std::size_t i = 0; i < piece.size(); ++i) centre[i] = cellCentroid(body, piece[i]);
   std::vector<double> dist(piece.size(), std::numeric_limits<double>::infinity());
   using Item = std::pair<double, std::uint32_t>;
   std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;

@@ -24,6 +24,7 @@
 #include "incise/base/atomic_file.h"
 #include "incise/base/error.h"
 #include "incise/base/stopwatch.h"
+#include "incise/engine/clusters.h"
 #include "incise/engine/mesh_io.h"
 #include "incise/engine/plausibility.h"
 #include "incise/engine/simulation.h"
@@ -302,11 +303,8 @@ std::vector<Eigen::Vector3d> cellSurfaceNormals(const engine::BodyDef& body, con
   std::vector<Eigen::Vector3d> out(body.cellCount(), Eigen::Vector3d::Zero());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 256), [&](const auto& r) {
     for (std::size_t c = r.begin(); c != r.end(); ++c) {
-      Eigen::Vector3d x = Eigen::Vector3d::Zero();
-      const std::uint32_t b = body.cellOffsets[c], e = body.cellOffsets[c + 1];
-      for (std::uint32_t k = b; k < e; ++k) x += body.restPositions[body.cellParticles[k]];
-      if (e == b) continue;
-      x /= double(e - b);
+      if (body.cellOffsets[c + 1] == body.cellOffsets[c]) continue;
+      const Eigen::Vector3d x = engine::cellCentroid(body, static_cast<std::uint32_t>(c));
       for (int a = 0; a < 3; ++a) {
         Eigen::Vector3d lo = x, hi = x;
         lo[a] -= h;

@@ -70,6 +70,10 @@ struct ClusterLayout {
 /// @return the graph, one row per cell
 CellGraph buildCellGraph(const BodyDef& body);
 
+/// Centroid (mean of its particles' rest positions) of cell c, mm; zero for a cell without
+/// particles.
+Eigen::Vector3d cellCentroid(const BodyDef& body, std::uint32_t c);
+
 /// Centroid (mean of its particles' rest positions) of every cell, mm.
 std::vector<Eigen::Vector3d> cellCentroids(const BodyDef& body);
 
