@@ -10,6 +10,7 @@
 #include <limits>
 #include <sstream>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -268,15 +269,54 @@ Eigen::Vector3d Solver::meanSurfaceNormal(const std::vector<std::uint32_t>& cell
   return len > 0.0 ? Eigen::Vector3d(sum / len) : Eigen::Vector3d::Zero();
 }
 
+namespace {
+
+/// The stretch c of the @p freeAxes principal directions that carry no prestrain, at which the
+/// stress along them is zero while the others are stretched to a product @p fixedProduct: the
+/// root in (0, 1] of mu (c - 1) + 1.5 lambda c (1 - d^(-1/3)), d = fixedProduct c^freeAxes,
+/// the stress of the cluster energy (shape matching's rotation and volume projections) along
+/// a free axis for a diagonal fit. 1 when lambda is 0 (no Poisson contraction).
+double stressFreeStretch(double fixedProduct, int freeAxes, double mu, double lambda) {
+  auto stress = [&](double c) {
+    return mu * (c - 1.0) + 1.5 * lambda * c * (1.0 - 1.0 / std::cbrt(fixedProduct * std::pow(c, freeAxes)));
+  };
+  double lo = 1e-3, hi = 1.0;
+  if (stress(hi) <= 0.0) return hi;
+  if (stress(lo) >= 0.0) return lo;
+  for (int i = 0; i < 80; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (stress(mid) > 0.0 ? hi : lo) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+} // namespace
+
 Eigen::Matrix3d Solver::shrinkOf(const Cluster& c) const {
-  // S = diag(1 - prestrain) - t (I - n n^T): the rest shape shrunk per axis, and by t across
-  // the plane of the surface (none where the cluster has no surface normal).
+  // S0 = diag(1 - prestrain) - t (I - n n^T): the rest shape shrunk per axis, and by t across
+  // the plane of the surface (none where the cluster has no surface normal). The scan shows
+  // the tissue as it is in the body, under that tension and free of stress along the
+  // directions without prestrain (through the skin): there the rest shape is stretched by
+  // 1 / c, c the stress-free stretch, so the tissue as scanned is at rest along them instead
+  // of contracting (Poisson) when the run starts.
   const Material& m = materials_[c.tissue];
   Eigen::Matrix3d s = (Eigen::Vector3d::Ones() - m.prestrain).asDiagonal();
   if (m.prestrainAlongSurface > 0.0 && c.surfaceNormal.squaredNorm() > 0.0)
     s -= m.prestrainAlongSurface *
          (Eigen::Matrix3d::Identity() - c.surfaceNormal * c.surfaceNormal.transpose());
-  return s;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(s);
+  Eigen::Vector3d values = eig.eigenvalues();
+  double fixedProduct = 1.0;
+  int freeAxes = 0;
+  for (int i = 0; i < 3; ++i) {
+    if (values[i] >= 1.0 - 1e-12) ++freeAxes;
+    else fixedProduct /= values[i];
+  }
+  if (freeAxes == 0 || freeAxes == 3) return s;
+  const double stretch = stressFreeStretch(fixedProduct, freeAxes, m.shearModulus(), m.lameLambda());
+  for (int i = 0; i < 3; ++i)
+    if (values[i] >= 1.0 - 1e-12) values[i] = 1.0 / stretch;
+  return eig.eigenvectors() * values.asDiagonal() * eig.eigenvectors().transpose();
 }
 
 void Solver::refreshClusterMasses(Cluster& c, std::size_t* outClamps) {

@@ -348,6 +348,43 @@ TEST(Solver, PrestrainAlongTheSurfaceIsPrestrainInThePlaneOfItsNormal) {
   EXPECT_THROW(Solver(tooMuchBody, ok), InputError);
 }
 
+TEST(Solver, SkinUnderTensionAlongItsSurfaceKeepsItsScannedThicknessWhenItsSidesAreHeld) {
+  // The scan shows skin in the body: under tension along it, free of stress through it. Held
+  // at its sides, a layer under prestrain along its surface or per axis keeps its scanned
+  // thickness; a rest shape not stretched through the layer would thin it (Poisson) by about
+  // 2 nu / (1 - nu) e H, e = p / (1 - p): 0.29 mm at nu = 0.3 and 0.55 mm at 0.45 for this
+  // 3 mm layer (the discrete layer thins by 70 to 77 % of that without the stretch).
+  const std::array<int, 3> dims{16, 16, 3};
+  const double p = 0.1, e = p / (1.0 - p), height = 3.0;
+  for (const double nu : {0.0, 0.3, 0.45}) {
+    for (const bool alongSurface : {true, false}) {
+      Material m;
+      m.poissonRatio = nu;
+      if (alongSurface) m.prestrainAlongSurface = p;
+      else m.prestrain = Eigen::Vector3d(p, p, 0.0);
+      const BodyDef body = makeLatticeBody(dims, 1.0, m);
+      SolverOptions o = noGravity();
+      o.clusters.radius = 2.0;
+      if (alongSurface) o.cellSurfaceNormals.assign(body.cellCount(), Eigen::Vector3d::UnitZ());
+      Solver s(body, o);
+      std::vector<std::uint32_t> sides;
+      for (int k = 0; k <= dims[2]; ++k)
+        for (int j = 0; j <= dims[1]; ++j)
+          for (int i = 0; i <= dims[0]; ++i)
+            if (i == 0 || j == 0 || i == dims[0] || j == dims[1]) sides.push_back(latticeParticleId(dims, i, j, k));
+      s.setPinned(sides);
+      for (int i = 0; i < 60; ++i) s.step();
+      const std::uint32_t top = latticeParticleId(dims, dims[0] / 2, dims[1] / 2, dims[2]);
+      const std::uint32_t bottom = latticeParticleId(dims, dims[0] / 2, dims[1] / 2, 0);
+      const double change = s.positions()[top].z() - s.positions()[bottom].z() - height;
+      const double thinning = 2.0 * nu / (1.0 - nu) * e * height;
+      const std::string what = "nu " + std::to_string(nu) + (alongSurface ? " along the surface" : " per axis");
+      if (nu == 0.0) EXPECT_LT(std::abs(change), 1e-3) << what;
+      else EXPECT_LT(std::abs(change), 0.25 * thinning) << what << ": thickness change " << change;
+    }
+  }
+}
+
 TEST(Solver, TopologyChangeSplitsClustersAlongTheCut) {
   BodyDef body = makeLatticeBody({8, 3, 3}, 1.0);
   SolverOptions o;
