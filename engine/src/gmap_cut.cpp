@@ -188,6 +188,7 @@ struct Cutter::Impl {
         src = t.newParticleSources[src - stepParticles];
       t.newParticleSources.push_back(src);
     }
+    t.newParticleStarts = change.newParticleStart;
     std::vector<std::uint32_t> cellSource(change.newCells.size());
     for (std::size_t k = 0; k < change.newCells.size(); ++k) {
       std::uint32_t src = change.newCellSource[k];
@@ -575,8 +576,11 @@ struct Cutter::Impl {
     const std::uint32_t w = newParticle(p);
     onCut[w] = onCutSurface ? 1 : 0;
     change.newParticles.push_back(w);
-    // The new vertex starts where the edge's nearer end is.
-    change.newParticleSource.push_back((p - m.rest[u]).norm() <= (p - m.rest[v]).norm() ? u : v);
+    // The new vertex copies the state of the edge's nearer end and starts between the ends,
+    // at its place along the edge.
+    const double du = (p - m.rest[u]).norm(), dv = (p - m.rest[v]).norm();
+    change.newParticleSource.push_back(du <= dv ? u : v);
+    change.newParticleStart.push_back({{u, v}, du + dv > 0 ? du / (du + dv) : 0.0});
     const std::uint32_t oldEdge = m.edgeOf(d);
     const double len = (m.rest[v] - m.rest[u]).norm();
     const double kU = len > 0 ? m.edgeStiffness[oldEdge] * (p - m.rest[u]).norm() / len : 0;
@@ -715,6 +719,7 @@ struct Cutter::Impl {
     m.vertexAttr[old]->set_dart(d);
     change.newParticles.push_back(p);
     change.newParticleSource.push_back(old);
+    change.newParticleStart.push_back({{old, old}, 0.0});
     return p;
   }
 

@@ -115,14 +115,27 @@ void Solver::checkChange(const TopologyChange& change, ChangeIndex& out) {
 }
 
 void Solver::copyNewParticles(const TopologyChange& change) {
-  // Copies take their source's position and velocity (and pin).
+  // Copies take their source's pin; position and velocity come from their start (the
+  // source's, for a particle split off a pinned one or without starts).
   const std::size_t oldNp = x_.size();
+  const bool starts = change.newParticleStarts.size() == change.newParticleSources.size();
   std::vector<std::uint32_t> pinSlot; // particle -> index in pinned_, built on demand
   for (std::size_t k = 0; k < change.newParticleSources.size(); ++k) {
     const std::uint32_t s = change.newParticleSources[k];
-    x_.push_back(x_[s]);
-    v_.push_back(v_[s]);
-    lastGood_.push_back(lastGood_[s]);
+    if (starts && !pinnedFlag_[s]) {
+      const TopologyChange::Start& st = change.newParticleStarts[k];
+      const double w = st.weight;
+      auto blend = [&](const std::vector<Eigen::Vector3d>& a) {
+        return Eigen::Vector3d((1.0 - w) * a[st.from[0]] + w * a[st.from[1]]);
+      };
+      x_.push_back(blend(x_));
+      v_.push_back(blend(v_));
+      lastGood_.push_back(blend(lastGood_));
+    } else {
+      x_.push_back(x_[s]);
+      v_.push_back(v_[s]);
+      lastGood_.push_back(lastGood_[s]);
+    }
     pinnedFlag_.push_back(pinnedFlag_[s]);
     if (pinnedFlag_[s]) {
       if (pinSlot.empty()) {
@@ -314,7 +327,9 @@ Solver::Cluster Solver::pieceOf(const Cluster& c, const std::vector<std::uint32_
                                 std::size_t* ioClamps) {
   // A connected piece of a touched cluster: its plastic state and pose, and the rest
   // positions as the cluster knew them (it may hold an embedding after reclustering); a
-  // copied particle takes its source's.
+  // copied particle takes its source's, moved by the two's offset in the body's rest shape (a
+  // vertex inserted on an edge lies between its ends, not on one of them), except beside a
+  // pin, where it stays on its source.
   Cluster n;
   n.cells = piece;
   n.tissue = c.tissue;
@@ -333,8 +348,10 @@ Solver::Cluster Solver::pieceOf(const Cluster& c, const std::vector<std::uint32_
     std::uint32_t key = p;
     if (p >= oldNp) key = change.newParticleSources[p - oldNp];
     auto it = std::lower_bound(c.particles.begin(), c.particles.end(), key);
-    if (it != c.particles.end() && *it == key) return c.restPos[it - c.particles.begin()];
-    return body_->restPositions[p];
+    if (it == c.particles.end() || *it != key) return body_->restPositions[p];
+    const Eigen::Vector3d& known = c.restPos[it - c.particles.begin()];
+    if (key == p || pinnedFlag_[key]) return known;
+    return Eigen::Vector3d(known + body_->restPositions[p] - body_->restPositions[key]);
   };
   if (!whole) {
     finishCluster(n, restOf, ioClamps);

@@ -1,5 +1,6 @@
 #include "incise/engine/simulation.h"
 
+#include <algorithm>
 #include <array>
 #include <vector>
 
@@ -100,6 +101,29 @@ TEST(Simulation, StepsWithCutsKeepTheMapValidAndTheMass) {
   EXPECT_NEAR(bodyMass(sim.solver()->body()), mass0, 1e-9 * mass0);
   EXPECT_EQ(&sim.solver()->body(), &sim.map().body()); // one copy of the body
   EXPECT_NEAR(sim.time(), t, 1e-12);
+}
+
+TEST(Simulation, ACutInTissueAtRestLeavesEveryParticleWhereItIs) {
+  // Nothing loads the slab, so it stays at rest through the cut: the vertices the cut inserts
+  // on edges (0.3 mm from the nearer lattice corner, and at each step's front) start where
+  // they lie and their clusters keep them there (they used to start on the nearer end, and
+  // stay on it: the sawtooth of open wounds' lips).
+  SimulationOptions o = physics();
+  o.physics->gravity.setZero();
+  Simulation sim(slab(8, 6, 4), o);
+  const std::size_t particles0 = sim.map().particleCount();
+  double t = 0;
+  for (int s = 0; s < 14; ++s) {
+    t += 1.0 / 60.0;
+    const double y = std::min(7.0, -1.0 + s);
+    ASSERT_TRUE(sim.step(t, {blade(4.3, std::min(7.0, y - 1.0), y, 1.5, 5.0)}).unstable.empty());
+    const BodyDef& body = sim.map().body();
+    double worst = 0;
+    for (std::uint32_t p = 0; p < body.particleCount(); ++p)
+      worst = std::max(worst, (sim.positions()[p] - body.restPositions[p]).norm());
+    EXPECT_LT(worst, 1e-6) << "step " << s;
+  }
+  EXPECT_GT(sim.map().particleCount(), particles0 + 20);
 }
 
 TEST(Simulation, ACutThroughPinnedParticlesKeepsThemPinnedOnTheirPath) {

@@ -49,6 +49,7 @@ using SweptTriangle = std::array<Eigen::Vector3d, 3>;
 struct CutChange {
   std::vector<std::uint32_t> newParticles;     ///< ids appended to the map's particles
   std::vector<std::uint32_t> newParticleSource;///< for each new particle, the one it came from
+  std::vector<TopologyChange::Start> newParticleStart; ///< for each new particle, where it starts
   std::vector<std::uint32_t> changedCells;     ///< cells whose particles or volume changed
   std::vector<std::uint32_t> newCells;         ///< cells appended (split off an existing one)
   std::vector<std::uint32_t> newCellSource;    ///< for each new cell, the cell it was split from

@@ -22,6 +22,16 @@ struct TopologyChange {
   std::uint32_t oldCellCount = 0;     ///< cells before the change
   /// New particle oldParticleCount + k <- newParticleSources[k] (an id below oldParticleCount).
   std::vector<std::uint32_t> newParticleSources;
+  /// Where a new particle starts: (1 - weight) x[from[0]] + weight x[from[1]] (position and
+  /// velocity), from ids below its own (particles from before the change, or new ones made
+  /// before it). A vertex a cut inserts on an edge starts between the edge's ends, where it
+  /// lies in the deformed tissue. Parallel to newParticleSources, or empty: every new particle
+  /// starts at its source. A particle split off a pinned one starts at its source.
+  struct Start {
+    std::array<std::uint32_t, 2> from{0, 0};
+    double weight = 0.0;
+  };
+  std::vector<Start> newParticleStarts;
   /// New cells as pairs {new id, source cell id below oldCellCount}.
   std::vector<std::array<std::uint32_t, 2>> newCells;
   /// Kept cells whose particle list or volume changed (sorted).
