@@ -4,7 +4,8 @@
 # APPROXIMATE. Values are raw T1 intensities (0..255), not HU: air is 0, skin and subcutaneous
 # tissue 50..170, cortical bone dark (13..30), brain 45..85. At iso 20 the outer surface is
 # the skin; the dark skull falls partly outside, leaving a gap between the scalp shell and the
-# brain, which is harmless for a 3 mm incision that stays in the scalp (about 9 mm thick here).
+# brain (held by simulation.physics.bone_gap_mm), which is harmless for a 3 mm incision that
+# stays in the scalp (about 9 mm thick here).
 # The skin surface along the path was read off the volume at iso 20 (top of the head at y = 0:
 # z = 99 mm at x = 0, 96.4 mm at x = +-15 mm); the surface points below are rounded to 0.1 mm.
 name: scalp-mri
@@ -28,7 +29,9 @@ simulation:
   physics:
     cluster_radius_mm: 4
     # No pins: the crop's faces through the head are held 3 mm deep (simulation.physics.boundary
-    # and crop_hold_mm), as the head beyond them would hold them.
+    # and crop_hold_mm), as the head beyond them would hold them, and the scalp's inner surface
+    # where it faces the brain across the dark skull (up to 6 mm), as the skull would hold it.
+    bone_gap_mm: 6
 
 instruments:
   - name: scalpel

@@ -54,10 +54,71 @@ std::string openFace(const LatticeFrame& frame, const LatticePlacement& l, const
   return "";
 }
 
+/// The label of the field's sample nearest to @p world, or -1 outside the lattice.
+int labelNear(const volumes::SampledField& f, const LatticeFrame& frame, const Eigen::Vector3d& world) {
+  const Eigen::Vector3d u = frame.index(world);
+  std::array<long, 3> i{};
+  for (int a = 0; a < 3; ++a) {
+    if (!(u[a] > -0.5 && u[a] < f.dims[std::size_t(a)] - 0.5))
+      return -1;
+    i[std::size_t(a)] = std::lround(u[a]);
+  }
+  return f.labels[std::size_t(i[0] + long(f.dims[0]) * (i[1] + long(f.dims[1]) * i[2]))];
+}
+
+/// Area-weighted outward normals of the vertices of the surface's marching-cubes triangles.
+std::vector<Eigen::Vector3d> vertexNormals(const engine::SurfaceMesh& s) {
+  std::vector<Eigen::Vector3d> n(s.positions.size(), Eigen::Vector3d::Zero());
+  for (std::size_t t = 0; t < s.triangles.size(); ++t) {
+    if (s.triangleTag[t] != std::uint8_t(engine::FaceTag::Surface))
+      continue;
+    const auto& [a, b, c] = s.triangles[t];
+    const Eigen::Vector3d w = (s.positions[b] - s.positions[a]).cross(s.positions[c] - s.positions[a]);
+    for (std::uint32_t v : {a, b, c})
+      n[v] += w;
+  }
+  return n;
+}
+
 } // namespace
 
+std::vector<std::uint32_t> boneGapParticles(const GapProbe& probe, double gapMm, const std::vector<std::uint8_t>& taken) {
+  const volumes::SampledField& f = probe.field;
+  std::vector<std::uint32_t> out;
+  if (f.labels.empty() || gapMm <= 0)
+    return out;
+  LatticePlacement placement;
+  placement.indexToWorld = f.indexToWorld;
+  const LatticeFrame frame(placement);
+  const double step = 0.5 * f.cellSize();
+  const std::vector<Eigen::Vector3d> normals = vertexNormals(probe.surface);
+  for (std::size_t v = 0; v < normals.size(); ++v) {
+    const std::uint32_t p = probe.surface.vertexParticle[v];
+    const double len = normals[v].norm();
+    if (taken[p] || !(len > 0))
+      continue;
+    const Eigen::Vector3d n = normals[v] / len, x = probe.surface.positions[v];
+    // Leave the tissue, then look for tissue again no farther than the gap beyond the surface.
+    bool left = false;
+    for (double t = step; t <= gapMm + step; t += step) {
+      const int label = labelNear(f, frame, x + t * n);
+      if (label < 0)
+        break;
+      if (label == 255)
+        left = true;
+      else if (left) {
+        out.push_back(p);
+        break;
+      }
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
 AnatomicalHolds anatomicalHolds(const Scenario& sc, const engine::BodyDef& body, const LatticePlacement& lattice,
-                                std::vector<std::uint8_t>& taken) {
+                                std::vector<std::uint8_t>& taken, const GapProbe* probe) {
   AnatomicalHolds out;
   const PhysicsDef& physics = *sc.simulation.physics;
   const std::size_t np = body.particleCount();
@@ -85,6 +146,11 @@ AnatomicalHolds anatomicalHolds(const Scenario& sc, const engine::BodyDef& body,
         taken[p] = 1;
         out.rigid.push_back(p);
       }
+    if (physics.boneGapMm > 0 && probe) {
+      out.boneGap = boneGapParticles(*probe, physics.boneGapMm, taken);
+      for (std::uint32_t p : out.boneGap)
+        taken[p] = 1;
+    }
   }
   if (physics.support) {
     const double reach = 0.5 * lattice.cellSizeMm;

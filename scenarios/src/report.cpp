@@ -179,6 +179,7 @@ json toJson(const RunReport& r) {
                      {"crop_face_particles", b.cropFaceParticles},
                      {"crop_faces", b.cropFaces},
                      {"rigid_particles", b.rigidParticles},
+                     {"bone_gap_particles", b.boneGapParticles},
                      {"support_particles", b.supportParticles}};
   }
   json freed = json::array();

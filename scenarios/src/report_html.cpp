@@ -301,9 +301,10 @@ std::string stateTables(const RunReport& r) {
       std::string faces;
       for (const auto& [face, n] : b->cropFaces)
         faces += (faces.empty() ? " (" : ", ") + face + " " + fmt(n);
-      o << row("held: scenario pins / crop faces / rigid / support",
+      o << row("held: scenario pins / crop faces / rigid / bone gap / support",
                fmt(b->scenarioPinParticles) + " / " + fmt(b->cropFaceParticles) + (faces.empty() ? "" : faces + ")") +
-                   " / " + fmt(b->rigidParticles) + " / " + fmt(b->supportParticles) + " particles");
+                   " / " + fmt(b->rigidParticles) + " / " + fmt(b->boneGapParticles) + " / " +
+                   fmt(b->supportParticles) + " particles");
     }
     for (const StabilitySection::Check& k : st->plausibility)
       o << row("peak " + k.name, fmt(k.value, 3, "") + " (limit " + fmt(k.limit, 3, "") + ", step " + fmt(k.step) + ")");

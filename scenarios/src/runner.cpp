@@ -238,9 +238,9 @@ std::vector<std::uint32_t> pinnedParticles(const PinRegion& pin, const engine::B
 }
 
 /// The pin groups: the scenario's regions (the first region that holds a particle owns it),
-/// then the anatomical holds (crop faces, rigid tissue, support), each one group.
+/// then the anatomical holds (crop faces, rigid tissue, bone gaps, support), each one group.
 std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDef& body, const LatticePlacement& lattice,
-                                        RunReport& report) {
+                                        const GapProbe* probe, RunReport& report) {
   const auto& pins = sc.simulation.physics->pins;
   std::vector<engine::PinGroup> groups(pins.size());
   std::vector<std::uint8_t> taken(body.particleCount(), 0);
@@ -259,12 +259,13 @@ std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDe
     const PinRegion* region = &pins[r];
     groups[r].offset = [region](double t) { return region->offsetAt(t); };
   }
-  AnatomicalHolds holds = anatomicalHolds(sc, body, lattice, taken);
+  AnatomicalHolds holds = anatomicalHolds(sc, body, lattice, taken, probe);
   section.cropFaceParticles = holds.cropFaces.size();
   section.cropFaces = holds.perFace;
   section.rigidParticles = holds.rigid.size();
+  section.boneGapParticles = holds.boneGap.size();
   section.supportParticles = holds.support.size();
-  for (std::vector<std::uint32_t>* held : {&holds.cropFaces, &holds.rigid, &holds.support})
+  for (std::vector<std::uint32_t>* held : {&holds.cropFaces, &holds.rigid, &holds.boneGap, &holds.support})
     if (!held->empty())
       groups.push_back({std::move(*held), {}});
   if (std::all_of(taken.begin(), taken.end(), [](std::uint8_t t) { return t != 0; }))
@@ -327,7 +328,13 @@ std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const Sta
     options.physics->cellSurfaceNormals = cellSurfaceNormals(map.body(), scene.field, scene.cellSize);
   auto sim = std::make_unique<engine::Simulation>(std::move(map), options);
   if (const engine::Solver* solver = sim->solver()) {
-    sim->setPins(pinGroups(sc, sim->map().body(), scene.lattice, report));
+    const PhysicsDef& physics = *sc.simulation.physics;
+    std::optional<engine::SurfaceMesh> rest;
+    if (physics.anatomicalBoundary && physics.boneGapMm > 0)
+      rest = sim->map().boundary();
+    const std::optional<GapProbe> probe =
+        rest ? std::optional<GapProbe>(GapProbe{*rest, scene.field}) : std::nullopt;
+    sim->setPins(pinGroups(sc, sim->map().body(), scene.lattice, probe ? &*probe : nullptr, report));
     for (const auto& w : solver->warnings())
       report.warnings.push_back("physics: " + w);
     report.timing.stageMs["physics_setup"] = msSince(t0);
@@ -979,7 +986,8 @@ RunResult runScenario(const Scenario& sc, const RunOptions& options) {
   const engine::SurfaceMesh surface = sim->map().boundary();
   scoreCut(sc, *sim, scene, surface, loop, report);
   if (sc.target && report.cut.achievedAreaMm2 > 0)
-    report.wound = measureWound(*sc.target, surface, sim->positions(), scene.cellSize);
+    report.wound = measureWound(*sc.target, surface, sim->positions(), scene.cellSize,
+                                sim->solver() ? sim->solver()->pinnedParticles() : std::vector<std::uint32_t>{});
   report.kinematics = measureInstruments(sc, surface, scene.field, double(report.completeness.stepsDone) * sc.simulation.dt);
   done.mark(Stage::Score);
   const auto w0 = Clock::now();

@@ -49,16 +49,19 @@ double distanceToPath(const Eigen::Vector3d& x, const std::vector<Eigen::Vector3
   return best;
 }
 
-/// The sag of the skin 5 to 20 mm from the planned path (see WoundSection).
+/// The sag of the free skin 5 to 20 mm from the planned path (see WoundSection).
 void measureSag(const Target& target, const engine::SurfaceMesh& s, const std::vector<Eigen::Vector3d>& positions,
-                WoundSection& w) {
+                const std::vector<std::uint32_t>& held, WoundSection& w) {
   std::vector<std::uint8_t> skin(s.positions.size(), 0);
   for (std::size_t t = 0; t < s.triangles.size(); ++t)
     if (s.triangleTag[t] == std::uint8_t(engine::FaceTag::Surface))
       for (std::uint32_t v : s.triangles[t]) skin[v] = 1;
+  std::vector<std::uint8_t> isHeld(positions.size(), 0);
+  for (std::uint32_t p : held)
+    if (p < isHeld.size()) isHeld[p] = 1;
   std::vector<double> sag;
   for (std::size_t v = 0; v < s.positions.size(); ++v) {
-    if (!skin[v] || s.vertexParticle[v] >= positions.size()) continue;
+    if (!skin[v] || s.vertexParticle[v] >= positions.size() || isHeld[s.vertexParticle[v]]) continue;
     const double d = distanceToPath(s.positions[v], target.path);
     if (d < 5.0 || d > 20.0) continue;
     sag.push_back((positions[s.vertexParticle[v]] - s.positions[v]).dot(target.depthDirection));
@@ -76,7 +79,8 @@ void measureSag(const Target& target, const engine::SurfaceMesh& s, const std::v
 } // namespace
 
 WoundSection measureWound(const Target& target, const engine::SurfaceMesh& surface,
-                          const std::vector<Eigen::Vector3d>& positions, double cellSizeMm) {
+                          const std::vector<Eigen::Vector3d>& positions, double cellSizeMm,
+                          const std::vector<std::uint32_t>& held) {
   WoundSection w;
   const std::vector<Lip> lip = lips(surface);
   const std::vector<Eigen::Vector3d>& path = target.path;
@@ -122,7 +126,7 @@ WoundSection measureWound(const Target& target, const engine::SurfaceMesh& surfa
   w.meanMm = w.stations ? total / double(w.stations) : NAN;
   w.maxMm = w.stations ? best : NAN;
   w.midMm = w.gapeMm.empty() ? NAN : w.gapeMm[w.gapeMm.size() / 2];
-  measureSag(target, surface, positions, w);
+  measureSag(target, surface, positions, held, w);
   return w;
 }
 

@@ -1,6 +1,7 @@
 // How far the wound opened: the gape along the planned incision at the skin.
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
@@ -19,7 +20,9 @@ namespace incise::scenarios {
 /// @param[in] surface   the boundary after the cut, rest coordinates, with face tags
 /// @param[in] positions every particle's current position, mm
 /// @param[in] cellSizeMm the lattice cell size, mm
+/// @param[in] held      particles the pins and boundary conditions hold (left out of the sag)
 WoundSection measureWound(const Target& target, const engine::SurfaceMesh& surface,
-                          const std::vector<Eigen::Vector3d>& positions, double cellSizeMm);
+                          const std::vector<Eigen::Vector3d>& positions, double cellSizeMm,
+                          const std::vector<std::uint32_t>& held);
 
 } // namespace incise::scenarios

@@ -112,6 +112,36 @@ TEST(SceneConditions, RigidTissueIsHeld) {
   EXPECT_EQ(r.report.boundary->cropFaceParticles, 0u);
 }
 
+TEST(SceneConditions, SurfacesFacingTissueAcrossANarrowGapAreHeldAsBoneWouldHoldThem) {
+  // Two 5 mm layers with 4 mm of air between them (as scalp and brain with a skull darker than
+  // every tissue's range between them), in 2 mm cells: with bone_gap_mm at least the gap, the
+  // two faces across it are held (each face's 21 x 21 vertices, less the rim's, whose normals
+  // lean out of the gap: 2 x 19 x 19 here) and nothing else; with a
+  // narrower bone gap, or none, nothing is.
+  auto layers = [](const std::string& physics) {
+    std::string yaml = slab("  crop: none\n", physics);
+    const std::string source = "x=40&y=40&z=10&spacing=2";
+    yaml.replace(yaml.find(source), source.size(), "x=40&y=40&z=14&spacing=2&gap=4");
+    return yaml;
+  };
+  const RunResult held = run(layers("    bone_gap_mm: 6\n"), "gap6");
+  const RunResult narrow = run(layers("    bone_gap_mm: 2\n"), "gap2");
+  const RunResult off = run(layers(""), "gap0");
+  for (const RunResult* r : {&held, &narrow, &off})
+    ASSERT_EQ(r->exitCode, 0);
+  const std::size_t faces = held.report.boundary->boneGapParticles;
+  EXPECT_GE(faces, 2u * 19 * 19);
+  EXPECT_LE(faces, 2u * 21 * 21);
+  EXPECT_EQ(held.report.boundary->heldParticles(), faces);
+  EXPECT_EQ(narrow.report.boundary->boneGapParticles, 0u);
+  EXPECT_EQ(off.report.boundary->boneGapParticles, 0u);
+  EXPECT_TRUE(hasWarning(off.report, "nothing holds the body"));
+}
+
+TEST(SceneConditions, ANegativeBoneGapIsRefused) {
+  EXPECT_THROW(run(slab("", "    bone_gap_mm: -1\n"), "gapneg"), incise::InputError);
+}
+
 TEST(SceneConditions, APieceCutFreeIsRemovedAndReported) {
   // Held at x < 6; the blade goes through the whole slab across y at x = 10, freeing x > 10.
   const std::string tail =

@@ -168,10 +168,12 @@ Volume torus(const std::string& spec, const std::string& query, const ReadOption
 }
 
 Volume slab(const std::string& spec, const std::string& query, const ReadOptions& options) {
-  Params p{{"x", 40.0}, {"y", 30.0}, {"z", 10.0}, {"spacing", 1.0}};
+  Params p{{"x", 40.0}, {"y", 30.0}, {"z", 10.0}, {"spacing", 1.0}, {"gap", 0.0}};
   parseQuery(spec, query, p);
   for (const char* k : {"x", "y", "z", "spacing"}) requirePositive(spec, p, k);
-  const double h = p["spacing"];
+  if (!(p["gap"] >= 0 && p["gap"] < p["z"]))
+    throw InputError(spec + ": gap must be in [0, z) (got " + std::to_string(p["gap"]) + ")");
+  const double h = p["spacing"], gap = p["gap"];
   const std::array<double, 3> half{p["x"] / 2, p["y"] / 2, p["z"] / 2};
   Lattice l = lattice(spec, {-half[0] - 4 * h, -half[1] - 4 * h, -half[2] - 4 * h},
                       {half[0] + 4 * h, half[1] + 4 * h, half[2] + 4 * h}, h, options);
@@ -181,7 +183,9 @@ Volume slab(const std::string& spec, const std::string& query, const ReadOptions
     double out = 0;
     for (double v : q) out += std::max(v, 0.0) * std::max(v, 0.0);
     const double in = std::min(std::max(q[0], std::max(q[1], q[2])), 0.0);
-    return ramp(std::sqrt(out) + in, h);
+    // A gap of air across the middle (|z| < gap / 2) splits the slab into two layers.
+    const double d = gap > 0 ? std::max(std::sqrt(out) + in, gap / 2 - std::fabs(z)) : std::sqrt(out) + in;
+    return ramp(d, h);
   });
 }
 

@@ -78,9 +78,10 @@ struct BoundarySection {
   std::size_t cropFaceParticles = 0;    ///< on a crop face where the volume goes on beyond it
   std::map<std::string, std::size_t> cropFaces; ///< per face ("x-", "x+", ... lattice axes)
   std::size_t rigidParticles = 0;       ///< of rigid tissue (bone), with the soft tissue attached to it
+  std::size_t boneGapParticles = 0;     ///< facing tissue across a gap of unmeshed bone (bone_gap_mm)
   std::size_t supportParticles = 0;     ///< on or behind the support plane
   std::size_t heldParticles() const {
-    return scenarioPinParticles + cropFaceParticles + rigidParticles + supportParticles;
+    return scenarioPinParticles + cropFaceParticles + rigidParticles + boneGapParticles + supportParticles;
   }
 };
 

@@ -83,6 +83,10 @@ struct PhysicsDef {
   bool anatomicalBoundary = true;
   /// How deep into the body from a crop face the held band reaches, mm (at least one cell).
   double cropHoldMm = 3.0;
+  /// With the anatomical conditions: surface particles that face tissue again across a gap no
+  /// wider than this (mm) are held, as the bone that fills such a gap holds them (a skull that
+  /// every tissue's range leaves out, as the dark bone of a T1 MRI). 0: off.
+  double boneGapMm = 0.0;
   /// A support plane (table, headrest): particles within half a cell of it or behind it (the
   /// side opposite `normal`) are held. Unset: none.
   struct Support {
