@@ -392,8 +392,8 @@ public:
     }
     if (!planAnchors_.empty()) {
       std::vector<Eigen::Vector3d> plan;
-      for (const auto& [particle, offset] : planAnchors_)
-        plan.push_back(x[particle] + offset);
+      for (const PlanAnchor& a : planAnchors_)
+        plan.push_back(0.5 * (x[a.particles[0]] + x[a.particles[1]]) + a.offset);
       renderer_.setPlanLine(plan);
     }
     renderer_.frame(index_, t, pos, blades, strain);
@@ -405,6 +405,9 @@ public:
 private:
   /// Ties points of the planned path, about 0.5 mm apart, to the nearest skin particle, so
   /// that the line drawn follows the tissue as it moves.
+  /// Each point of the plan line (every 0.5 mm) follows the middle of the nearest skin vertex
+  /// on either side of the planned cut (one vertex where a side has none), so the line stays
+  /// between the lips as the wound opens, and on the skin where no cut runs.
   void anchorPlan(const std::vector<Eigen::Vector3d>& path) {
     std::vector<std::uint32_t> skin;
     for (std::size_t t = 0; t < surface_.triangles.size(); ++t)
@@ -414,26 +417,39 @@ private:
     skin.erase(std::unique(skin.begin(), skin.end()), skin.end());
     if (skin.empty())
       return;
+    const Eigen::Vector3d down = sc_.target->depthDirection;
     for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+      const Eigen::Vector3d across = (path[i + 1] - path[i]).cross(down).normalized();
       const int n = std::max(1, int(std::ceil((path[i + 1] - path[i]).norm() / 0.5)));
       for (int k = 0; k <= n; ++k) {
         if (k == n && i + 2 < path.size())
           continue; // the next segment starts here
         const Eigen::Vector3d p = path[i] + (path[i + 1] - path[i]) * (double(k) / n);
-        std::uint32_t best = skin.front();
-        for (std::uint32_t v : skin)
-          if ((surface_.positions[v] - p).squaredNorm() < (surface_.positions[best] - p).squaredNorm())
-            best = v;
+        std::array<std::uint32_t, 2> best{kNoVertex, kNoVertex}; // nearest on the - and + side
+        for (std::uint32_t v : skin) {
+          std::uint32_t& b = best[(surface_.positions[v] - p).dot(across) >= 0 ? 1 : 0];
+          if (b == kNoVertex || (surface_.positions[v] - p).squaredNorm() < (surface_.positions[b] - p).squaredNorm())
+            b = v;
+        }
+        for (int side = 0; side < 2; ++side)
+          if (best[side] == kNoVertex) best[side] = best[1 - side];
+        const Eigen::Vector3d mid = 0.5 * (surface_.positions[best[0]] + surface_.positions[best[1]]);
         // A fifth of a millimetre outside the skin, so that the surface does not hide it.
-        planAnchors_.push_back({surface_.vertexParticle[best], p - 0.2 * sc_.target->depthDirection - surface_.positions[best]});
+        planAnchors_.push_back({{surface_.vertexParticle[best[0]], surface_.vertexParticle[best[1]]},
+                                p - 0.2 * down - mid});
       }
     }
   }
 
+  static constexpr std::uint32_t kNoVertex = 0xffffffffu;
+  struct PlanAnchor {
+    std::array<std::uint32_t, 2> particles; ///< followed: the line point is their middle
+    Eigen::Vector3d offset;                 ///< from that middle at rest, mm
+  };
   const Scenario& sc_;
   RenderStage& renderer_;
   const engine::Simulation& sim_;
-  std::vector<std::pair<std::uint32_t, Eigen::Vector3d>> planAnchors_; ///< particle, offset from it (mm)
+  std::vector<PlanAnchor> planAnchors_;
   engine::SurfaceMesh surface_;
   bool stale_ = false;
   int index_ = 0;

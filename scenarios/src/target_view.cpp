@@ -73,12 +73,17 @@ std::optional<TargetView> targetView(const Scenario& sc, const engine::SurfaceMe
       n = -n;
   }
   v.skinNormal = n;
-  // The path across the image: up is the normal crossed with the path's direction.
+  // The path across the image: up is the normal crossed with the path's direction,
   Eigen::Vector3d along = target.path.back() - target.path.front();
   along -= along.dot(n) * n;
   if (along.norm() < 1e-9)
     along = n.unitOrthogonal();
   v.up = n.cross(along.normalized()).normalized();
+  // Seen from the side (up more than about 15 degrees off the horizontal), the sign that
+  // points towards world +z (a head's top); seen from above or below, as the path's order
+  // gives it (the path runs left to right).
+  if (v.up.z() < -0.25)
+    v.up = -v.up;
   double half = 0;
   for (const Eigen::Vector3d& p : target.path) {
     Eigen::Vector3d d = p - v.target;

@@ -19,7 +19,8 @@ struct TargetView {
 /// bounding box) along the outward skin normal there (the area-weighted normal of the skin
 /// triangles within a few mm), from the side the first instrument starts on, far enough that
 /// the path and a margin (a quarter of its length and 3 mm) fill the image's width; the path
-/// runs across the image. Nothing without a target or skin triangles.
+/// runs across the image, with world +z up in the image where the view is from the side.
+/// Nothing without a target or skin triangles.
 /// @param[in] fovDeg vertical field of view, degrees
 /// @param[in] aspect image width over height
 /// @param[in] surface the body's boundary, rest coordinates, with its face tags
