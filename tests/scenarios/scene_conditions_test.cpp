@@ -196,6 +196,35 @@ TEST(SceneConditions, AWoundUnderPrestrainGapes) {
   EXPECT_GT(heavy.report.wound->sagP95Mm, w.sagP95Mm + 0.05);
 }
 
+TEST(SceneConditions, TheMriHeadScenesHoldTheScalpAndOpenTheWound) {
+  // The built-in incisions on the top and on the side of the ch2 MRI head, with physics and
+  // no pins: the crop faces and the scalp's inner surface across the dark skull hold it, the
+  // skin around the wound stays within 0.5 mm, the wound opens, nothing inverts.
+  if (!fs::exists("/usr/share/mricron/templates/ch2.nii.gz"))
+    GTEST_SKIP() << "the ch2 template (Debian package mricron-data) is not installed";
+  for (const char* name : {"scalp-mri", "scalp-arc-mri"}) {
+    SCOPED_TRACE(name);
+    ParseOptions po;
+    po.overrides = {"render=~", "report.html=false"};
+    const Scenario sc = parseScenarioFile(builtinScenarioDir() + "/" + name + ".yaml", po);
+    RunOptions o;
+    o.outDir = (fs::path(INCISE_TEST_TMP) / (std::string("scene_conditions_") + name)).string();
+    o.force = true;
+    o.progress = false;
+    const RunResult r = runScenario(sc, o);
+    ASSERT_EQ(r.exitCode, 0);
+    ASSERT_TRUE(r.report.wound && r.report.stability && r.report.boundary);
+    EXPECT_GT(r.report.boundary->boneGapParticles, 100u);
+    EXPECT_EQ(r.report.boundary->scenarioPinParticles, 0u);
+    EXPECT_EQ(r.report.stability->counters.invertedClusters, 0u);
+    EXPECT_GT(r.report.wound->sagVertices, 100u);
+    EXPECT_LT(r.report.wound->sagP95Mm, 0.5);
+    EXPECT_GT(r.report.wound->midMm, 0.5);
+    EXPECT_LT(r.report.wound->maxMm, 2.8); // the half-space bound (README, "Wounds")
+    EXPECT_GE(r.report.cut.accuracy->score, 97.0);
+  }
+}
+
 TEST(SceneConditions, AnUnknownBoundaryIsRefusedWithTheChoices) {
   try {
     parseScenarioString(slab("", "    boundary: sometimes\n"), "bad.yaml", ".");

@@ -105,7 +105,8 @@ struct WoundSection {
   double midMm = 0;            ///< at the station nearest the path's middle (NaN if none there)
   std::size_t stations = 0;    ///< stations with a gape
   /// Sag of the skin around the wound: displacement along the target's depth direction of the
-  /// skin vertices 5 to 20 mm from the planned path (rest coordinates), mm; positive sinks.
+  /// skin vertices 5 to 20 mm from the planned path (rest coordinates) that nothing holds, mm;
+  /// positive sinks.
   double sagP95Mm = 0;         ///< 95th percentile of the sag (NaN without such vertices)
   double sagMaxMm = 0;         ///< largest sag
   std::size_t sagVertices = 0; ///< vertices measured
