@@ -92,7 +92,12 @@ std::optional<TargetView> targetView(const Scenario& sc, const engine::SurfaceMe
   // The path runs across the image: its half length, 25 % and 3 mm more, is half the width.
   const double framed = (1.25 * half + 3.0) / std::max(aspect, 0.1); // half the height, mm
   const double distance = framed / std::tan(0.5 * fovDeg * M_PI / 180.0);
-  v.eye = v.target + distance * n;
+  // Tilted 30 degrees about the path, the eye leaves the blade's plane: the handle, which
+  // rises from the wound along the normal, shows above the wound instead of in front of it.
+  const double tilt = 30.0 * M_PI / 180.0;
+  const Eigen::Vector3d view = std::cos(tilt) * n - std::sin(tilt) * v.up;
+  v.up = (std::sin(tilt) * n + std::cos(tilt) * v.up).normalized();
+  v.eye = v.target + distance * view;
   return v;
 }
 

@@ -17,7 +17,8 @@ struct TargetView {
 
 /// Looks at the target's centre (the point of the skin nearest the middle of the path's
 /// bounding box) along the outward skin normal there (the area-weighted normal of the skin
-/// triangles within a few mm), from the side the first instrument starts on, far enough that
+/// triangles within a few mm), tilted 30 degrees about the path so that an upright blade's
+/// handle does not hide the wound, from the side the first instrument starts on, far enough that
 /// the path and a margin (a quarter of its length and 3 mm) fill the image's width; the path
 /// runs across the image, with world +z up in the image where the view is from the side.
 /// Nothing without a target or skin triangles.
