@@ -427,7 +427,11 @@ private:
         const Eigen::Vector3d p = path[i] + (path[i + 1] - path[i]) * (double(k) / n);
         std::array<std::uint32_t, 2> best{kNoVertex, kNoVertex}; // nearest on the - and + side
         for (std::uint32_t v : skin) {
-          std::uint32_t& b = best[(surface_.positions[v] - p).dot(across) >= 0 ? 1 : 0];
+          // A vertex within a tenth of a cell of the planned cut may be taken onto the cut
+          // and end up on either lip: not a side's witness.
+          const double side = (surface_.positions[v] - p).dot(across);
+          if (std::abs(side) < 0.1 * sc_.simulation.spacingMm) continue;
+          std::uint32_t& b = best[side >= 0 ? 1 : 0];
           if (b == kNoVertex || (surface_.positions[v] - p).squaredNorm() < (surface_.positions[b] - p).squaredNorm())
             b = v;
         }
