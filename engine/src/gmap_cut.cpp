@@ -583,7 +583,7 @@ struct Cutter::Impl {
     change.newParticleStart.push_back({{u, v}, du + dv > 0 ? du / (du + dv) : 0.0});
     const std::uint32_t oldEdge = m.edgeOf(d);
     const double len = (m.rest[v] - m.rest[u]).norm();
-    const double kU = len > 0 ? m.edgeStiffness[oldEdge] * (p - m.rest[u]).norm() / len : 0;
+    const double kU = len > 0 ? m.edgeStiffness[oldEdge] * du / len : 0;
     const double kV = m.edgeStiffness[oldEdge] - kU;
     m.edgeStiffness[oldEdge] = kU;
     const std::uint32_t farEdge = newEdge(kV);

@@ -306,16 +306,18 @@ Eigen::Matrix3d Solver::shrinkOf(const Cluster& c) const {
          (Eigen::Matrix3d::Identity() - c.surfaceNormal * c.surfaceNormal.transpose());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(s);
   Eigen::Vector3d values = eig.eigenvalues();
+  std::array<bool, 3> free{}; // principal directions without prestrain
   double fixedProduct = 1.0;
   int freeAxes = 0;
   for (int i = 0; i < 3; ++i) {
-    if (values[i] >= 1.0 - 1e-12) ++freeAxes;
+    free[std::size_t(i)] = values[i] >= 1.0 - 1e-12;
+    if (free[std::size_t(i)]) ++freeAxes;
     else fixedProduct /= values[i];
   }
   if (freeAxes == 0 || freeAxes == 3) return s;
   const double stretch = stressFreeStretch(fixedProduct, freeAxes, m.shearModulus(), m.lameLambda());
   for (int i = 0; i < 3; ++i)
-    if (values[i] >= 1.0 - 1e-12) values[i] = 1.0 / stretch;
+    if (free[std::size_t(i)]) values[i] = 1.0 / stretch;
   return eig.eigenvectors() * values.asDiagonal() * eig.eigenvectors().transpose();
 }
 

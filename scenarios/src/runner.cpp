@@ -329,12 +329,10 @@ std::unique_ptr<engine::Simulation> makeSimulation(const Scenario& sc, const Sta
   auto sim = std::make_unique<engine::Simulation>(std::move(map), options);
   if (const engine::Solver* solver = sim->solver()) {
     const PhysicsDef& physics = *sc.simulation.physics;
-    std::optional<engine::SurfaceMesh> rest;
-    if (physics.anatomicalBoundary && physics.boneGapMm > 0)
-      rest = sim->map().boundary();
-    const std::optional<GapProbe> probe =
-        rest ? std::optional<GapProbe>(GapProbe{*rest, scene.field}) : std::nullopt;
-    sim->setPins(pinGroups(sc, sim->map().body(), scene.lattice, probe ? &*probe : nullptr, report));
+    const bool gaps = physics.anatomicalBoundary && physics.boneGapMm > 0;
+    const engine::SurfaceMesh rest = gaps ? sim->map().boundary() : engine::SurfaceMesh{};
+    const GapProbe probe{rest, scene.field};
+    sim->setPins(pinGroups(sc, sim->map().body(), scene.lattice, gaps ? &probe : nullptr, report));
     for (const auto& w : solver->warnings())
       report.warnings.push_back("physics: " + w);
     report.timing.stageMs["physics_setup"] = msSince(t0);
@@ -403,8 +401,6 @@ public:
   }
 
 private:
-  /// Ties points of the planned path, about 0.5 mm apart, to the nearest skin particle, so
-  /// that the line drawn follows the tissue as it moves.
   /// Each point of the plan line (every 0.5 mm) follows the middle of the nearest skin vertex
   /// on either side of the planned cut (one vertex where a side has none), so the line stays
   /// between the lips as the wound opens, and on the skin where no cut runs.

@@ -73,7 +73,7 @@ std::optional<TargetView> targetView(const Scenario& sc, const engine::SurfaceMe
       n = -n;
   }
   v.skinNormal = n;
-  // The path across the image: up is the normal crossed with the path's direction,
+  // The path across the image: up is the normal crossed with the path's direction.
   Eigen::Vector3d along = target.path.back() - target.path.front();
   along -= along.dot(n) * n;
   if (along.norm() < 1e-9)

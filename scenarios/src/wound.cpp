@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdint>
 
+#include "incise/engine/triangle_geometry.h"
+
 namespace incise::scenarios {
 namespace {
 
@@ -40,12 +42,8 @@ std::vector<Lip> lips(const engine::SurfaceMesh& s) {
 
 double distanceToPath(const Eigen::Vector3d& x, const std::vector<Eigen::Vector3d>& path) {
   double best = INFINITY;
-  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
-    const Eigen::Vector3d e = path[i + 1] - path[i];
-    const double len2 = e.squaredNorm();
-    const double t = len2 > 0 ? std::clamp((x - path[i]).dot(e) / len2, 0.0, 1.0) : 0.0;
-    best = std::min(best, (x - (path[i] + t * e)).norm());
-  }
+  for (std::size_t i = 0; i + 1 < path.size(); ++i)
+    best = std::min(best, (x - engine::closestPointOnSegment(x, path[i], path[i + 1])).norm());
   return best;
 }
 
