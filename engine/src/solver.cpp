@@ -47,9 +47,20 @@ constexpr double kMaxYoungsModulus = 1e8; // Pa
 // energy is then (k / 2) sum W |d - R q|^2). A strain varying across a cluster is partly
 // averaged away by the fit (f = 10 would charge that back: a column's sag within 5 %), but
 // the same term also charges a bending cluster's curvature, which f = 10 makes five times
-// too stiff; f = 2 keeps bending within 1.4 times Euler-Bernoulli at three clusters per
-// thickness and leaves a compressed block 14 % soft.
+// too stiff; f = 2 keeps bending within 1.9 times Euler-Bernoulli at 1.6 clusters per
+// thickness.
 constexpr double kNonAffineFactor = 2.0;
+// With the cells' gradients (below) a strain varying across a cluster is no longer averaged
+// away (a column within 1.5 % at f = 1), so the term need not charge it back: f = 1 brings
+// bending within 10 % of Euler-Bernoulli at 2.7 clusters per thickness.
+constexpr double kNonAffineFactorCells = 1.0;
+// The cells' gradients pass the patch test, but they hand a tissue boundary's traction to the
+// particles on it, which a cluster of radius R holds only through its non-affine springs
+// (stiffness about 2 mu h^3 / R^2 on a particle, h the cell size): on a rough, prestressed
+// boundary those particles would move by about sigma R^2 / (mu h). Clusters up to two cells
+// in radius use them; larger ones keep the least-squares fit (which spreads the pull over
+// the cluster but does not pass the patch test).
+constexpr double kCellGradientRadius = 2.0;
 
 std::string materialLabel(const Material& m, std::size_t t) {
   std::ostringstream s;
@@ -166,6 +177,7 @@ Solver::Solver(const BodyDef& body, const SolverOptions& options)
   const ClusterLayout layout = seedClusters(*body_, graph_, options_.clusters);
   radius_ = layout.radius;
   cellSize_ = characteristicCellSize(*body_);
+  cellGradients_ = radius_ <= kCellGradientRadius * cellSize_ * (1.0 + 1e-9);
   buildClustersFromLayout(layout);
   mls_ = MlsModel(*body_, options_.mls);
   countNewMlsClamps(nullptr);
@@ -365,6 +377,7 @@ int Solver::refreshClusterWeights(Cluster& c) const {
   }
   int clamped = 0;
   c.aqqInv = pseudoInverseSymmetric(aqq, options_.aqqClampRatio, &clamped);
+  const double cellVolume = cellConsistentGradients(c);
   // The affine part V (mu |F - R|^2 + 1.5 lambda |F - P|^2) is linear elasticity at small
   // strain whatever the cluster's shape (|F - P|^2 is (tr E)^2 / 3 there); the rest of the
   // members' motion, the part no affine map explains, costs (k_non / 2) sum W |d - F q|^2 with
@@ -372,13 +385,102 @@ int Solver::refreshClusterWeights(Cluster& c) const {
   const Material& mat = materials_[c.tissue];
   const double volume = c.massW / mat.density;
   const double a = aqq.trace() / 3.0;
-  c.kNon = a > 0.0 ? kNonAffineFactor * mat.shearModulus() * volume / a : 0.0;
-  c.kAff = 2.0 * volume * (mat.shearModulus() + 1.5 * mat.lameLambda());
+  const double factor = cellGradients_ ? kNonAffineFactorCells : kNonAffineFactor;
+  c.kNon = a > 0.0 ? factor * mat.shearModulus() * volume / a : 0.0;
+  c.kAff = 2.0 * cellVolume * (mat.shearModulus() + 1.5 * mat.lameLambda());
   c.volShare = mat.shearModulus() + 1.5 * mat.lameLambda() > 0.0
                    ? 1.5 * mat.lameLambda() / (mat.shearModulus() + 1.5 * mat.lameLambda())
                    : 0.0;
-  c.volume = volume;
+  c.volume = cellVolume;
   return clamped;
+}
+
+namespace {
+
+// A cell's moment matrix with an eigenvalue below this share of the largest is flat (its
+// thickness under a tenth of its width), and a cell under this share of a lattice cell's
+// volume a sliver: neither gives the cluster's gradient a part of its own.
+constexpr double kCellFlatRatio = 1e-2;
+constexpr double kCellSliverVolume = 0.05;
+// A cluster whose usable cells hold less than this share of its volume (a piece a cut left)
+// keeps its least-squares gradient.
+constexpr double kCellsKept = 0.95;
+
+bool hasCoincidentVertices(const std::vector<Eigen::Vector3d>& q, const std::uint32_t* local, std::uint32_t count,
+                           double tolerance) {
+  const double t2 = tolerance * tolerance;
+  for (std::uint32_t i = 0; i < count; ++i)
+    for (std::uint32_t j = i + 1; j < count; ++j)
+      if ((q[local[i]] - q[local[j]]).squaredNorm() < t2) return true;
+  return false;
+}
+
+} // namespace
+
+double Solver::cellConsistentGradients(Cluster& c) const {
+  // The cluster's deformation gradient is the volume-weighted mean of its cells' own: each
+  // cell's least-squares gradient of its vertices (for a lattice hexahedron the mean gradient
+  // of the trilinear element, for a tetrahedron its exact one), weighted by the cell's volume
+  // times its share fade_c / (sum of the fades of the clusters that hold it). Summed over the
+  // clusters, these weights integrate the gradient over every cell once, as finite elements
+  // do, so a uniform stress is in equilibrium at every particle (the patch test); the
+  // least-squares fit over overlapping clusters is not (its weights near a boundary do not
+  // sum to the boundary's). A flat cell gives no gradient across its plane: the cluster's
+  // least-squares weights make up what the cells leave out, so every affine map is exact.
+  const std::size_t n = c.particles.size();
+  c.grad.assign(n, Eigen::Vector3d::Zero());
+  double total = 0.0, all = 0.0; // the volume of the cells that give a gradient, of all
+  std::array<std::uint32_t, 64> local{};
+  for (std::uint32_t e : c.cells) {
+    const std::uint32_t b = body_->cellOffsets[e], en = body_->cellOffsets[e + 1];
+    const double share = e < cellFade_.size() && cellFade_[e] > 0.0 ? c.fade / cellFade_[e] : 1.0;
+    const double w = share * body_->cellVolumes[e];
+    const std::uint32_t count = en - b;
+    if (!(w > 0.0)) continue;
+    all += w;
+    if (!cellGradients_ || count < 4 || count > local.size()) continue;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    bool members = true;
+    for (std::uint32_t k = 0; k < count && members; ++k) {
+      const auto it = std::lower_bound(c.particles.begin(), c.particles.end(), body_->cellParticles[b + k]);
+      members = it != c.particles.end() && *it == body_->cellParticles[b + k];
+      if (members) local[k] = static_cast<std::uint32_t>(it - c.particles.begin());
+      if (members) mean += c.q[local[k]];
+    }
+    if (!members) continue;
+    mean /= static_cast<double>(count);
+    Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+    for (std::uint32_t k = 0; k < count; ++k) {
+      const Eigen::Vector3d d = c.q[local[k]] - mean;
+      a.noalias() += d * d.transpose();
+    }
+    // Slivers (a cut's thin fragments) and cells whose vertices a cut has split apart inside
+    // them define no usable gradient: their share is left to the least-squares weights.
+    int flat = 0;
+    const Eigen::Matrix3d aInv = pseudoInverseSymmetric(a, kCellFlatRatio, &flat);
+    if (flat > 0 || body_->cellVolumes[e] < kCellSliverVolume * cellSize_ * cellSize_ * cellSize_ ||
+        hasCoincidentVertices(c.q, local.data(), count, 1e-6 * cellSize_))
+      continue;
+    for (std::uint32_t k = 0; k < count; ++k) c.grad[local[k]] += w * (aInv * (c.q[local[k]] - mean));
+    total += w;
+  }
+  Eigen::Matrix3d reproduced = Eigen::Matrix3d::Zero(); // sum_k q_k grad_k^T, the identity if exact
+  if (total > 0.0)
+    for (std::size_t k = 0; k < n; ++k) {
+      c.grad[k] /= total;
+      reproduced.noalias() += c.q[k] * c.grad[k].transpose();
+    }
+  // sum_k q_k (W_k A^-1 (q_k - qBar))^T is the identity, so adding (I - reproduced)^T times
+  // the least-squares weights makes the sum exact (and gives them whole without cells).
+  // Where cells were left out (a cut's slivers and split cells), the few that are left would
+  // decide the gradient alone: the least-squares weights take the share left out.
+  const Eigen::Matrix3d fix = (Eigen::Matrix3d::Identity() - reproduced).transpose();
+  const double kept = all > 0.0 && total >= kCellsKept * all ? total / all : 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const Eigen::Vector3d ls = c.wm[k] * (c.aqqInv * (c.q[k] - c.qBar));
+    c.grad[k] = kept * (c.grad[k] + fix * ls) + (1.0 - kept) * ls;
+  }
+  return all > 0.0 ? all : c.massW / materials_[c.tissue].density;
 }
 
 void Solver::refreshWeightsIfStale() {
@@ -387,6 +489,9 @@ void Solver::refreshWeightsIfStale() {
   coarseStale_ = true;
   // Scatter the particle-major partition weights into each cluster's member order.
   for (auto& c : clusters_) c.wm.assign(c.particles.size(), 0.0);
+  cellFade_.assign(body_->cellCount(), 0.0);
+  for (const auto& c : clusters_)
+    for (std::uint32_t e : c.cells) cellFade_[e] += c.fade;
   const std::size_t np = x_.size();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 1024), [&](const auto& r) {
     for (std::size_t p = r.begin(); p != r.end(); ++p)
@@ -716,7 +821,15 @@ void Solver::fitClusters() {
       c.fitOk = false;
       c.inverted = false;
       if (n == 0 || !(c.massW > 0.0)) continue;
-      c.F = currentApq(c, c.xc) * c.aqqInv;
+      c.Fls = currentApq(c, c.xc) * c.aqqInv;
+      if (cellGradients_) {
+        Eigen::Matrix3d f = Eigen::Matrix3d::Zero();
+        const Eigen::Vector3d ref = x_[c.particles[0]]; // the weights sum to zero
+        for (std::size_t k = 0; k < n; ++k) f.noalias() += (x_[c.particles[k]] - ref) * c.grad[k].transpose();
+        c.F = f;
+      } else {
+        c.F = c.Fls; // the weights are the fit's
+      }
       const Eigen::Matrix3d fe = c.F * c.FpInv;
       if (!fe.allFinite() || !c.xc.allFinite()) continue;
       Eigen::JacobiSVD<Eigen::Matrix3d> svd(fe, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -746,13 +859,13 @@ void Solver::fitClusters() {
       c.rotFp = rot * c.Fp;
       c.volFp = vol * c.Fp;
       c.T = (1.0 - c.volShare) * c.rotFp + c.volShare * c.volFp;
-      c.fitOk = c.T.allFinite() && c.F.allFinite() && c.kAff > 0.0;
+      c.fitOk = c.T.allFinite() && c.F.allFinite() && c.Fls.allFinite() && c.kAff > 0.0;
     }
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       const Cluster& c = clusters_[ci];
       Pose& pose = poses_[ci];
-      pose.F = c.F;
-      pose.B = (c.F - c.T) * c.aqqInv;
+      pose.F = c.Fls;
+      pose.B = c.F - c.T;
       pose.aInv = c.aqqInv;
       pose.xc = c.xc;
       pose.qBar = c.qBar;
@@ -795,9 +908,10 @@ void Solver::residual(double h) {
         if (c.kAff == 0.0) continue; // failed fit: no force
         const double w = memWeight_[k] * fitMass_[p];
         const Eigen::Vector3d q = memQ_[k] - c.qBar;
-        f -= w * (c.kNon * (xp - c.xc - c.F * q) + c.kAff * (c.B * q));
         const Eigen::Vector3d aq = c.aInv * q;
-        d += c.kNon * w * std::max(0.0, 1.0 - w * c.invMassW - w * q.dot(aq)) + c.kAff * w * w * aq.squaredNorm();
+        const Eigen::Vector3d g = memberGradient(k, w, aq);
+        f -= (w * c.kNon) * (xp - c.xc - c.F * q) + c.kAff * (c.B * g);
+        d += c.kNon * w * std::max(0.0, 1.0 - w * c.invMassW - w * q.dot(aq)) + c.kAff * g.squaredNorm();
       }
       res_[p] = f;
       diag_[p] = d > 0.0 ? d : 1.0;
@@ -810,18 +924,22 @@ void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eige
   // mean_c the W-weighted mean and F_c(u) = sum W (u - mean) q^T A_qq^-1 the affine fit of u.
   const double ih2 = 1.0 / (h * h);
   clusterF_.resize(clusters_.size());
+  clusterG_.resize(clusters_.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, clusters_.size(), 4), [&](const auto& r) {
     for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
       const Cluster& c = clusters_[ci];
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d g = Eigen::Matrix3d::Zero();
+      Eigen::Matrix3d g = Eigen::Matrix3d::Zero(), fg = Eigen::Matrix3d::Zero();
       for (std::size_t k = 0; k < c.particles.size(); ++k) {
-        const Eigen::Vector3d wu = c.wm[k] * u[c.particles[k]];
+        const Eigen::Vector3d uk = u[c.particles[k]];
+        const Eigen::Vector3d wu = c.wm[k] * uk;
         sum += wu;
         g.noalias() += wu * (c.q[k] - c.qBar).transpose();
+        if (cellGradients_) fg.noalias() += uk * c.grad[k].transpose();
       }
       clusterMean_[ci] = sum * poses_[ci].invMassW;
       clusterF_[ci] = g * c.aqqInv; // sum W (u - mean) q^T = sum W u q^T, as sum W q = 0
+      clusterG_[ci] = cellGradients_ ? fg : clusterF_[ci];
     }
   });
   const std::size_t np = x_.size();
@@ -839,8 +957,9 @@ void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eige
         if (pose.kAff == 0.0) continue;
         const Eigen::Vector3d q = memQ_[k] - pose.qBar;
         const Eigen::Matrix3d& fu = clusterF_[c];
-        a += (memWeight_[k] * fitMass_[p]) *
-             (pose.kNon * (up - clusterMean_[c] - fu * q) + pose.kAff * (fu * (pose.aInv * q)));
+        const double w = memWeight_[k] * fitMass_[p];
+        a += (w * pose.kNon) * (up - clusterMean_[c] - fu * q) +
+             pose.kAff * (clusterG_[c] * memberGradient(k, w, pose.aInv * q));
       }
       out[p] = a;
     }
@@ -851,9 +970,10 @@ void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eige
 // weight w_ic on the free particles. Together they hold every translation (the weights sum
 // to one), which the Jacobi part cannot move when K >> M / h^2, and smooth fields at the
 // cluster scale (bending). A_H = Phi^T A Phi, with A's terms written per particle and per
-// cluster e, t_e(c) = sum_{i in e} W_ie w_ic and g_e(c) = sum_{i in e} W_ie w_ic q_i:
+// cluster e, t_e(c) = sum_{i in e} W_ie w_ic, g_e(c) = sum_{i in e} W_ie w_ic q_i and
+// a_e(c) = sum_{i in e} w_ic grad_ie:
 //   A_H = sum_i s_i phi(i) phi(i)^T
-//       - sum_e k_non,e (t_e t_e^T / M_e + g_e^T A_e^-1 g_e) + sum_e k_aff,e g_e^T A_e^-2 g_e,
+//       - sum_e k_non,e (t_e t_e^T / M_e + g_e^T A_e^-1 g_e) + sum_e k_aff,e a_e^T a_e,
 //   s_i = m_i / h^2 + sum_e k_non,e W_ie.
 struct Solver::Coarse {
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt;
@@ -870,34 +990,37 @@ namespace {
 struct CoarseEntry {
   std::uint32_t col;
   double t;
-  Eigen::Vector3d g;
+  Eigen::Vector3d g, a;
 };
 using CoarseRow = std::vector<CoarseEntry>;
 
 template <class Each>
 void gatherRow(std::size_t n, Each each, CoarseRow& out) {
   thread_local std::vector<double> dense;
-  thread_local std::vector<Eigen::Vector3d> denseG;
+  thread_local std::vector<Eigen::Vector3d> denseG, denseA;
   thread_local std::vector<std::uint8_t> seenFlag;
   thread_local std::vector<std::uint32_t> seen;
   dense.resize(n, 0.0);
   denseG.resize(n, Eigen::Vector3d::Zero());
+  denseA.resize(n, Eigen::Vector3d::Zero());
   seenFlag.resize(n, 0);
   seen.clear();
-  each([&](std::uint32_t d, double v, const Eigen::Vector3d& g) {
+  each([&](std::uint32_t d, double v, const Eigen::Vector3d& g, const Eigen::Vector3d& a) {
     if (!seenFlag[d]) {
       seenFlag[d] = 1;
       seen.push_back(d);
     }
     dense[d] += v;
     denseG[d] += g;
+    denseA[d] += a;
   });
   std::sort(seen.begin(), seen.end());
   out.clear();
   for (std::uint32_t d : seen) {
-    out.push_back({d, dense[d], denseG[d]});
+    out.push_back({d, dense[d], denseG[d], denseA[d]});
     dense[d] = 0.0;
     denseG[d].setZero();
+    denseA[d].setZero();
     seenFlag[d] = 0;
   }
 }
@@ -931,7 +1054,7 @@ void Solver::buildCoarse(double h) {
           const Eigen::Vector3d q = ce.q[k] - ce.qBar;
           for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
             const double v = ce.wm[k] * memWeight_[m];
-            add(memCluster_[m], v, Eigen::Vector3d(v * q));
+            add(memCluster_[m], v, Eigen::Vector3d(v * q), Eigen::Vector3d(memWeight_[m] * ce.grad[k]));
           }
         }
       }, t[e]);
@@ -951,16 +1074,15 @@ void Solver::buildCoarse(double h) {
           if (pinnedFlag_[p]) continue;
           const double wc = cc.wm[k] / fitMass_[p];
           for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m)
-            add(memCluster_[m], wc * memWeight_[m] * sdiag[p], zero);
+            add(memCluster_[m], wc * memWeight_[m] * sdiag[p], zero, zero);
         }
         for (const auto& [e, at] : inv[c]) {
           const Cluster& ce = clusters_[e];
           if (!(ce.massW > 0.0)) continue;
           const CoarseEntry& ec = t[e][at];
           const Eigen::Vector3d gi = ce.aqqInv * ec.g;
-          const Eigen::Vector3d gii = ce.aqqInv * gi;
           for (const CoarseEntry& ed : t[e])
-            add(ed.col, -ce.kNon * (ec.t * ed.t / ce.massW + gi.dot(ed.g)) + ce.kAff * gii.dot(ed.g), zero);
+            add(ed.col, -ce.kNon * (ec.t * ed.t / ce.massW + gi.dot(ed.g)) + ce.kAff * ec.a.dot(ed.a), zero, zero);
         }
       }, rows[c]);
     }
@@ -1379,7 +1501,7 @@ double Solver::elasticEnergy() const {
           double rest = 0.0;
           for (std::size_t k = 0; k < c.particles.size(); ++k) {
             const Eigen::Vector3d d = x_[c.particles[k]] - c.xc, q = c.q[k] - c.qBar;
-            rest += c.wm[k] * (d - c.F * q).squaredNorm();
+            rest += c.wm[k] * (d - c.Fls * q).squaredNorm();
           }
           const Material& mat = materials_[c.tissue];
           s += 0.5 * c.kNon * rest + c.volume * (mat.shearModulus() * (c.F - c.rotFp).squaredNorm() +
@@ -1399,7 +1521,8 @@ std::vector<Eigen::Vector3d> Solver::pinForces() const {
       const Pose& c = poses_[memCluster_[m]];
       if (c.kAff == 0.0) continue;
       const Eigen::Vector3d q = memQ_[m] - c.qBar;
-      out[k] -= (memWeight_[m] * fitMass_[p]) * (c.kNon * (x_[p] - c.xc - c.F * q) + c.kAff * (c.B * q));
+      const double w = memWeight_[m] * fitMass_[p];
+      out[k] -= (w * c.kNon) * (x_[p] - c.xc - c.F * q) + c.kAff * (c.B * memberGradient(m, w, c.aInv * q));
     }
   }
   return out;

@@ -550,8 +550,9 @@ void Solver::patchMemberships(std::int64_t removed, bool appended,
   // One streaming pass over the particle-major arrays instead of a rebuild: drop the entries
   // of the removed cluster (ids above it shift down by one, as in clusters_), and append the
   // entries of the cluster added last (the largest id, so lists stay sorted). The result is
-  // laid out compactly.
-  const std::size_t np = body_->particleCount();
+  // laid out compactly. The rows are the particles the memberships know: a topology change
+  // settles a fade before it adds its particles to them.
+  const std::size_t np = memRows_.rows();
   const std::uint32_t addedId = appended ? static_cast<std::uint32_t>(clusters_.size() - 1) : kNone;
   std::vector<std::uint32_t> addedLocal(np, kNone);
   if (appended) {

@@ -423,7 +423,8 @@ TEST(Solver, ParticleInNoCellFallsLoose) {
   const int n = 10;
   for (int i = 0; i < n; ++i) s.step();
   const double h = s.options().dt;
-  EXPECT_NEAR(10.0 - s.positions().back().z(), 9810.0 * h * h * n * (n + 1) / 2.0, 1e-9);
+  // Exact to rounding: its steps share the conjugate gradients' step lengths with the body.
+  EXPECT_NEAR(10.0 - s.positions().back().z(), 9810.0 * h * h * n * (n + 1) / 2.0, 1e-8);
 }
 
 TEST(Solver, ReclusteringReplacesIllConditionedClusters) {

@@ -317,7 +317,7 @@ TEST(Stability, PinnedBlockSagsAsAColumnUnderItsOwnWeight) {
   const double expected = 1.1e-3 * 9810.0 * 100.0 / (2.0 * 1e4);
   std::cout << "[pinned block, E 10 kPa] top sag " << sag << " mm, column " << expected << " mm, inverted fits "
             << inverted << "\n";
-  EXPECT_NEAR(sag, expected, 0.25 * expected); // measured 19 % over at 2 mm clusters
+  EXPECT_NEAR(sag, expected, 0.02 * expected); // measured 0.3 % over at 2 mm clusters
   EXPECT_EQ(inverted, 0u);
 }
 

@@ -256,6 +256,10 @@ private:
     double volShare = 0.0;                 // 1.5 lambda / (mu + 1.5 lambda): P's share of the goal map
     double volume = 0.0;                   // the cluster's share of the body's volume, mm^3
     Eigen::Matrix3d aqqInv = Eigen::Matrix3d::Identity(); // of sum W (q - qBar)(q - qBar)^T
+    // Gradient weights per member: the cluster's deformation gradient is sum_k x_k grad_k^T,
+    // the volume-weighted mean of its cells' own gradients in small clusters, else the
+    // least-squares fit's (see cellConsistentGradients).
+    std::vector<Eigen::Vector3d> grad;
     Eigen::Matrix3d Fp = Eigen::Matrix3d::Identity();
     Eigen::Matrix3d FpInv = Eigen::Matrix3d::Identity();
     double hardening = 0.0;
@@ -266,7 +270,8 @@ private:
     Eigen::Matrix3d T = Eigen::Matrix3d::Identity(); // the goal map: (k_mu R + k_lambda P) Fp / k
     Eigen::Matrix3d rotFp = Eigen::Matrix3d::Identity(), volFp = Eigen::Matrix3d::Identity();
     Eigen::Vector3d xc = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d F = Eigen::Matrix3d::Identity();
+    Eigen::Matrix3d F = Eigen::Matrix3d::Identity();   // sum_k x_k grad_k^T: the strain's fit
+    Eigen::Matrix3d Fls = Eigen::Matrix3d::Identity(); // least-squares affine fit (non-affine term)
     Eigen::Vector3d sigma = Eigen::Vector3d::Ones(); // singular values of Fe, sign-fixed
     Eigen::Matrix3d V = Eigen::Matrix3d::Identity();
     Eigen::Vector3d vc = Eigen::Vector3d::Zero();
@@ -277,8 +282,8 @@ private:
   // Compact per-cluster results read by the particle passes (kept apart from Cluster so the
   // gathers touch a small, cache-resident array).
   struct Pose {
-    Eigen::Matrix3d F = Eigen::Matrix3d::Identity();    // the affine fit
-    Eigen::Matrix3d B = Eigen::Matrix3d::Zero();        // (F - T) A_qq^-1
+    Eigen::Matrix3d F = Eigen::Matrix3d::Identity();    // the least-squares affine fit
+    Eigen::Matrix3d B = Eigen::Matrix3d::Zero();        // F_grad - T: the affine term's pull
     Eigen::Matrix3d aInv = Eigen::Matrix3d::Identity(); // A_qq^-1
     Eigen::Vector3d xc = Eigen::Vector3d::Zero(), qBar = Eigen::Vector3d::Zero();
     double kNon = 0.0, kAff = 0.0; // the cluster's; 0 when the fit failed
@@ -295,6 +300,14 @@ private:
   void finishCluster(Cluster& c, const RestLookup& restOf, std::size_t* outClamps = nullptr);
   Eigen::Vector3d meanSurfaceNormal(const std::vector<std::uint32_t>& cells) const;
   Eigen::Matrix3d shrinkOf(const Cluster& c) const;
+  /// Membership m's gradient weight: its cluster's grad entry, or (least-squares fit) its
+  /// W A_qq^-1 q, given as w and aq.
+  Eigen::Vector3d memberGradient(std::uint32_t m, double w, const Eigen::Vector3d& aq) const {
+    return cellGradients_ ? clusters_[memCluster_[m]].grad[memLocal_[m]] : Eigen::Vector3d(w * aq);
+  }
+  /// Fills c.grad (from the cells' own gradients where cellGradients_); returns the
+  /// cluster's share of its cells' volume.
+  double cellConsistentGradients(Cluster& c) const;
   // The part of finishCluster that depends on fit masses (same members, same rest shape).
   void refreshClusterMasses(Cluster& c, std::size_t* outClamps);
   /// Mass, centre, A_qq and stiffness of @p c from its member weights c.wm; returns the
@@ -394,11 +407,12 @@ private:
   std::vector<Eigen::Vector3d> x_, v_, xPrev_, lastGood_;
   std::vector<Eigen::Vector3d> savedX_, savedV_; // state at the start of the step, for a re-run
   std::vector<double> fitMass_; // mass in the fits: the mass, at least massFloor_
+  std::vector<double> cellFade_; // per cell: the sum of the fades of the clusters that hold it
   double massFloor_ = 0.0;       // a sliver's massless particle still follows its clusters
   // global-step buffers: inertial target, residual, search direction, A times it, the
   // preconditioned residual, the diagonal and the clusters' weighted means
   std::vector<Eigen::Vector3d> y_, res_, dir_, adir_, pre_, clusterMean_;
-  std::vector<Eigen::Matrix3d> clusterF_;
+  std::vector<Eigen::Matrix3d> clusterF_, clusterG_;
   std::vector<double> diag_;
   bool weightsStale_ = true;
   bool coarseStale_ = true;
@@ -413,6 +427,7 @@ private:
   std::vector<std::string> warnings_;
   double radius_ = 0.0;
   double cellSize_ = 1.0; // characteristicCellSize of the body at construction, mm
+  bool cellGradients_ = true; // clusters take their gradient from their cells (see solver.cpp)
   double speedLimit_ = 0.0;
   double energy0_ = 0.0;
   double time_ = 0.0;
