@@ -427,7 +427,9 @@ double Solver::cellConsistentGradients(Cluster& c) const {
   // least-squares fit over overlapping clusters is not (its weights near a boundary do not
   // sum to the boundary's). A flat cell gives no gradient across its plane: the cluster's
   // least-squares weights make up what the cells leave out, so every affine map is exact.
-  const std::size_t n = c.particles.size();
+  // Without the cells' gradients the weights are the fit's, derived where they are needed
+  // (memberGradient): only the volume is wanted.
+  const std::size_t n = cellGradients_ ? c.particles.size() : 0;
   c.grad.assign(n, Eigen::Vector3d::Zero());
   double total = 0.0, all = 0.0; // the volume of the cells that give a gradient, of all
   std::array<std::uint32_t, 64> local{};
@@ -939,7 +941,7 @@ void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eige
       }
       clusterMean_[ci] = sum * poses_[ci].invMassW;
       clusterF_[ci] = g * c.aqqInv; // sum W (u - mean) q^T = sum W u q^T, as sum W q = 0
-      clusterG_[ci] = cellGradients_ ? fg : clusterF_[ci];
+      if (cellGradients_) clusterG_[ci] = fg;
     }
   });
   const std::size_t np = x_.size();
@@ -957,9 +959,9 @@ void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eige
         if (pose.kAff == 0.0) continue;
         const Eigen::Vector3d q = memQ_[k] - pose.qBar;
         const Eigen::Matrix3d& fu = clusterF_[c];
+        const Eigen::Matrix3d& fg = cellGradients_ ? clusterG_[c] : fu; // the gradient of u
         const double w = memWeight_[k] * fitMass_[p];
-        a += (w * pose.kNon) * (up - clusterMean_[c] - fu * q) +
-             pose.kAff * (clusterG_[c] * memberGradient(k, w, pose.aInv * q));
+        a += (w * pose.kNon) * (up - clusterMean_[c] - fu * q) + pose.kAff * (fg * memberGradient(k, w, pose.aInv * q));
       }
       out[p] = a;
     }
@@ -1054,7 +1056,9 @@ void Solver::buildCoarse(double h) {
           const Eigen::Vector3d q = ce.q[k] - ce.qBar;
           for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
             const double v = ce.wm[k] * memWeight_[m];
-            add(memCluster_[m], v, Eigen::Vector3d(v * q), Eigen::Vector3d(memWeight_[m] * ce.grad[k]));
+            const Eigen::Vector3d a =
+                cellGradients_ ? Eigen::Vector3d(memWeight_[m] * ce.grad[k]) : Eigen::Vector3d(ce.aqqInv * (v * q));
+            add(memCluster_[m], v, Eigen::Vector3d(v * q), a);
           }
         }
       }, t[e]);

@@ -87,7 +87,7 @@ TEST(Validation, UniformStrainEnergyIsLinearElastic) {
 
 // A strain that varies across the clusters: the column's u_z = -c (H z - z^2 / 2). The affine
 // fits average it; the non-affine term charges part of it back: within 15 % of the continuum
-// at clusters up to 4 mm (measured: 1.1 % low at 1.5 mm, 0.7 % at 2 mm, 12 % at 4 mm).
+// at clusters up to 4 mm (measured: 1.4 % low at 1.5 and 2 mm, 12 % at 4 mm).
 TEST(Validation, VaryingStrainEnergyIsCloseToTheContinuum) {
   const BodyDef body = makeLatticeBody({10, 10, 10}, 1.0, beamMaterial(1e4, 0.0));
   const double h = 10.0, c = 1e-3;

@@ -257,8 +257,8 @@ private:
     double volume = 0.0;                   // the cluster's share of the body's volume, mm^3
     Eigen::Matrix3d aqqInv = Eigen::Matrix3d::Identity(); // of sum W (q - qBar)(q - qBar)^T
     // Gradient weights per member: the cluster's deformation gradient is sum_k x_k grad_k^T,
-    // the volume-weighted mean of its cells' own gradients in small clusters, else the
-    // least-squares fit's (see cellConsistentGradients).
+    // the volume-weighted mean of its cells' own gradients in small clusters (empty where the
+    // clusters keep the least-squares fit; see cellConsistentGradients).
     std::vector<Eigen::Vector3d> grad;
     Eigen::Matrix3d Fp = Eigen::Matrix3d::Identity();
     Eigen::Matrix3d FpInv = Eigen::Matrix3d::Identity();
