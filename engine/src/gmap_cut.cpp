@@ -13,6 +13,7 @@
 
 #include <Eigen/Dense>
 
+#include "csr_patch.h"
 #include "incise/engine/triangle_geometry.h"
 #include "tissue_map_impl.h"
 
@@ -141,6 +142,63 @@ struct Cutter::Impl {
   std::vector<std::uint32_t> dirtyEdges;
   /// Sizes of the body when the step began.
   std::uint32_t stepParticles = 0, stepCells = 0;
+
+  /// Face neighbours of every cell (through sewn faces), for the pieces: read from the darts
+  /// once, then only the rows of cells whose faces a cut changed, and of their former
+  /// neighbours, are read again (a whole-map traversal per cut step would cost more than the
+  /// physics step).
+  struct Adjacency {
+    bool built = false;
+    std::vector<std::uint32_t> offsets{0}, data;
+    detail::CsrSpare<std::uint32_t> spare;
+    std::vector<std::uint32_t> stale; ///< cells whose alpha3 links changed since the last read
+  };
+  mutable Adjacency adjacency;
+  void faceLinksChanged(std::uint32_t c) {
+    if (adjacency.built)
+      adjacency.stale.push_back(c);
+  }
+
+  /// The distinct cells sewn to cell @p c, read from its darts.
+  std::vector<std::uint32_t> neighboursFromDarts(std::uint32_t c) const {
+    std::vector<std::uint32_t> out;
+    if (!m.cellAlive[c])
+      return out;
+    for (Dart d : cellDarts(c))
+      if (!lcc.is_free<3>(d))
+        out.push_back(m.cellOf(lcc.alpha<3>(d)));
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+  }
+
+  /// Brings the neighbour rows up to date.
+  void refreshAdjacency() const {
+    Adjacency& a = adjacency;
+    const std::uint32_t n = std::uint32_t(m.cellAlive.size());
+    std::vector<std::uint32_t> rows;
+    if (!a.built) {
+      rows.resize(n);
+      for (std::uint32_t c = 0; c < n; ++c)
+        rows[c] = c;
+      a.built = true;
+    } else {
+      rows = a.stale;
+      const std::uint32_t oldRows = std::uint32_t(a.offsets.size() - 1);
+      for (std::uint32_t c : a.stale)
+        if (c < oldRows)
+          rows.insert(rows.end(), a.data.begin() + a.offsets[c], a.data.begin() + a.offsets[c + 1]);
+      std::sort(rows.begin(), rows.end());
+      rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    }
+    a.stale.clear();
+    if (rows.empty() && a.offsets.size() == std::size_t(n) + 1)
+      return;
+    std::vector<std::vector<std::uint32_t>> fresh(rows.size());
+    for (std::size_t k = 0; k < rows.size(); ++k)
+      fresh[k] = neighboursFromDarts(rows[k]);
+    detail::patchCsr(n, rows, fresh, a.offsets, a.data, a.spare.offsets, a.spare.data);
+  }
 
   /// The distinct particles of cell c, sorted: this step's edit if any, else the body's row.
   struct Verts {
@@ -762,6 +820,8 @@ struct Cutter::Impl {
       }
     if (pairs.empty())
       return;
+    faceLinksChanged(m.cellOf(pairs.front().first));
+    faceLinksChanged(m.cellOf(pairs.front().second));
     for (auto& [a, b] : pairs) {
       lcc.unlink_alpha<3>(a);
       lcc.mark(a, m.cutMark);
@@ -1318,6 +1378,8 @@ struct Cutter::Impl {
     m.cellAttr[c]->set_dart(a0[0]);
     change.newCells.push_back(nc);
     change.newCellSource.push_back(c);
+    faceLinksChanged(c);
+    faceLinksChanged(nc);
     if (!wall)
       return nc; // the parts stay sewn: no orbit falls apart
     ++change.splitCells;
@@ -1452,6 +1514,8 @@ Eigen::Vector3d Cutter::cellCentroid(std::uint32_t c) const { return impl_->cent
 
 std::vector<int> Cutter::pieceOfCells() const {
   const Impl& I = *impl_;
+  I.refreshAdjacency();
+  const auto& adj = I.adjacency;
   const std::size_t n = I.m.cellAlive.size();
   std::vector<int> piece(n, -1);
   int pieces = 0;
@@ -1463,10 +1527,8 @@ std::vector<int> Cutter::pieceOfCells() const {
     while (!stack.empty()) {
       const std::uint32_t c = stack.back();
       stack.pop_back();
-      for (gm::Dart d : I.cellDarts(c)) {
-        if (I.lcc.is_free<3>(d))
-          continue;
-        const std::uint32_t o = I.m.cellOf(I.lcc.alpha<3>(d));
+      for (std::uint32_t k = adj.offsets[c]; k < adj.offsets[c + 1]; ++k) {
+        const std::uint32_t o = adj.data[k];
         if (piece[o] < 0) {
           piece[o] = pieces;
           stack.push_back(o);
@@ -1513,6 +1575,7 @@ CutChange Cutter::exciseCells(const std::vector<std::uint32_t>& cells) {
     const std::vector<gm::Dart> darts = I.cellDarts(c);
     doomed.insert(doomed.end(), darts.begin(), darts.end());
     I.m.cellAlive[c] = 0;
+    I.faceLinksChanged(c);
     I.m.cellVolume[c] = 0;
     I.rowEdits[c].clear();
     change.removedCells.push_back(c);

@@ -279,6 +279,33 @@ TEST(Cutter, SnapModeRoundsTheFloorAndTheEndsToTheNearestLatticeFace) {
   }
 }
 
+TEST(Cutter, PiecesFollowEveryStepAsAFreshReadingOfTheDarts) {
+  // The cutter keeps the cells' face neighbours between calls and re-reads only what a cut
+  // changed. After every step, its pieces must be those of a cutter reading the darts anew:
+  // an oblique blade across the slab in eight steps (cells split and re-split), a snap cut,
+  // then an excision of cells on both sides.
+  const Slab slab(8, 6, 3);
+  for (CutMode mode : {CutMode::Split, CutMode::Snap}) {
+    TissueMap map = slab.build();
+    Cutter cutter(map, CutSettings{mode});
+    EXPECT_EQ(cutter.countPieces(), 1u);
+    const auto steps = pathSweep({{-1, -1.3, 3.5}, {2.1, 1.7, 3.5}, {4.2, 3.1, 3.5}, {9, 7.4, 3.5}},
+                                 Eigen::Vector3d(0.4, -0.3, -5));
+    for (const auto& s : steps) {
+      for (const auto& part : {std::vector<SweptTriangle>{s.front()}, std::vector<SweptTriangle>{s.back()}}) {
+        cutter.cut(part);
+        Cutter fresh(map, CutSettings{mode});
+        EXPECT_EQ(cutter.pieceOfCells(), fresh.pieceOfCells());
+      }
+    }
+    EXPECT_EQ(cutter.countPieces(), 2u);
+    cutter.excise([](const Eigen::Vector3d& c) { return c.z() > 2 && (c.x() < 1.5 || c.x() > 6.5); });
+    Cutter fresh(map, CutSettings{mode});
+    EXPECT_EQ(cutter.pieceOfCells(), fresh.pieceOfCells());
+    EXPECT_EQ(cutter.countPieces(), 2u);
+  }
+}
+
 TEST(Cutter, BladeAlongLatticeFaces) {
   const Slab slab(6, 4, 3);
   for (CutMode mode : {CutMode::Split, CutMode::Snap}) {
