@@ -921,6 +921,33 @@ void Solver::residual(double h) {
   });
 }
 
+void Solver::prepareApply() {
+  // Per membership of particle i in cluster c, with q = q_i - qBar_c and W = w_ic m_i:
+  //   A u gets  s (u_i - mean_c(u)) + F_c(u) z  (+ G_c(u) zg with cell gradients),
+  //   s = W k_non,  z = W k_aff A_qq^-1 q - s q  (zg = 0),  or with cell gradients
+  //   z = -s q and zg = k_aff grad_ic. Constant within a substep.
+  const std::size_t n = memCluster_.size();
+  memS_.resize(n);
+  memZ_.resize(n);
+  if (cellGradients_) memZg_.resize(n);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, x_.size(), 1024), [&](const auto& r) {
+    for (std::size_t p = r.begin(); p != r.end(); ++p)
+      for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
+        const Cluster& c = clusters_[memCluster_[m]];
+        const double w = memWeight_[m] * fitMass_[p];
+        const Eigen::Vector3d q = memQ_[m] - c.qBar;
+        const double sNon = w * c.kNon;
+        memS_[m] = sNon;
+        if (cellGradients_) {
+          memZ_[m] = -sNon * q;
+          memZg_[m] = c.kAff * memberGradient(m, w, Eigen::Vector3d::Zero());
+        } else {
+          memZ_[m] = (w * c.kAff) * (c.aqqInv * q) - sNon * q;
+        }
+      }
+  });
+}
+
 void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eigen::Vector3d>& out, double h) {
   // A u = M u / h^2 + sum_c W [k_non (u - mean_c(u) - F_c(u) q) + k_aff F_c(u) A_qq^-1 q], with
   // mean_c the W-weighted mean and F_c(u) = sum W (u - mean) q^T A_qq^-1 the affine fit of u.
@@ -955,13 +982,9 @@ void Solver::applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eige
       Eigen::Vector3d a = (body_->masses[p] * ih2) * up;
       for (std::uint32_t k = memRows_.begin(p); k < memRows_.end(p); ++k) {
         const std::uint32_t c = memCluster_[k];
-        const Pose& pose = poses_[c];
-        if (pose.kAff == 0.0) continue;
-        const Eigen::Vector3d q = memQ_[k] - pose.qBar;
-        const Eigen::Matrix3d& fu = clusterF_[c];
-        const Eigen::Matrix3d& fg = cellGradients_ ? clusterG_[c] : fu; // the gradient of u
-        const double w = memWeight_[k] * fitMass_[p];
-        a += (w * pose.kNon) * (up - clusterMean_[c] - fu * q) + pose.kAff * (fg * memberGradient(k, w, pose.aInv * q));
+        if (poses_[c].kAff == 0.0) continue; // failed fit
+        a += memS_[k] * (up - clusterMean_[c]) + clusterF_[c] * memZ_[k];
+        if (cellGradients_) a += clusterG_[c] * memZg_[k];
       }
       out[p] = a;
     }
@@ -1332,6 +1355,7 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
       x_[pinned_[k]] = pinStart_[k] + frac * (pinTarget_[k] - pinStart_[k]);
     std::size_t inverted = 0;
     double first = 0.0, last = 0.0;
+    prepareApply();
     for (int it = 0; it < options_.iterations; ++it) {
       fitClusters(); // local step: each cluster's goals at the current x
       for (const auto& c : clusters_) inverted += c.inverted ? 1 : 0;

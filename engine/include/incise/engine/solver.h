@@ -341,7 +341,10 @@ private:
   void fitClusters();
   /// Residual of the global step at the current x into res_, its diagonal into diag_.
   void residual(double h);
-  /// out = A u for the free particles (0 on pinned ones).
+  /// Fills memS_, memZ_ (and memZg_) from the memberships and the clusters' rest shapes.
+  void prepareApply();
+  /// out = A u for the free particles (0 on pinned ones); needs prepareApply since the last
+  /// change of memberships or clusters.
   void applyMatrix(const std::vector<Eigen::Vector3d>& u, std::vector<Eigen::Vector3d>& out, double h);
   /// One global step; returns the preconditioned squared residual before and after.
   std::pair<double, double> solveGlobal(double h);
@@ -402,6 +405,11 @@ private:
   std::vector<std::uint32_t> memLocal_;
   std::vector<double> memWeight_;
   std::vector<Eigen::Vector3d> memQ_; // rest offset of each membership, particle-major
+  // The global matrix's constant part per membership, for applyMatrix (prepareApply fills it
+  // once a substep): s = W k_non, and the vectors that the cluster's fit of u (z) and, with
+  // cell gradients, the cluster's gradient of u (zg) multiply.
+  std::vector<double> memS_;
+  std::vector<Eigen::Vector3d> memZ_, memZg_;
   std::vector<Pose> poses_;
 
   std::vector<Eigen::Vector3d> x_, v_, xPrev_, lastGood_;
