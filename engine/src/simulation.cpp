@@ -1,7 +1,15 @@
 // Simulation: the order of a step (cut, topology change, physics) and the pins' paths.
 #include "incise/engine/simulation.h"
 
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+
+#include "incise/engine/clusters.h"
+#include "incise/engine/rest_mapping.h"
+
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <limits>
 
 #include "incise/base/error.h"
@@ -21,10 +29,84 @@ struct Simulation::Impl {
   std::vector<PinGroup> groups;
   std::vector<std::uint32_t> groupOf; // per particle: its pin group, kNoGroup if free
   double time = 0.0;
+  bool followTissue = false;
+  double cellSize = 1.0; // mm
+  std::unique_ptr<RestMapper> restMapper; // with followTissue and a solver
+  struct LastEdge {
+    EdgePose world; ///< the edge where the last step ended
+    EdgePose rest;  ///< where it was mapped to
+  };
+  std::vector<LastEdge> lastEdges; ///< per instrument
 
-  Impl(TissueMap m, const SimulationOptions& options) : map(std::move(m)), cutter(map, options.cut) {
+  /// Where the edge @p e (world) is in the tissue's rest coordinates: its tip is mapped back
+  /// (RestMapper), and the edge turned by the inverse of the tissue's rotation there (the
+  /// rotation of the deformation gradient), so a rigid motion of the tissue is undone exactly.
+  /// The edge stays straight, so each step's sweep stays a ruled quad as without the mapping.
+  EdgePose restEdge(const EdgePose& e, StepResult& r) {
+    const std::vector<Eigen::Vector3d>& x = solver->positions();
+    const Eigen::Vector3d tip = restMapper->toRest(e.tip, x, map.body().masses);
+    const Eigen::Matrix3d f = Eigen::Matrix3d::Identity() + restMapper->gradientAt(tip, x, map.body().masses);
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(f, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d u = svd.matrixU();
+    const Eigen::Matrix3d v = svd.matrixV();
+    if ((u * v.transpose()).determinant() < 0.0) u.col(2) *= -1.0;
+    // Only a near-rigid neighbourhood's rotation is the tissue's: in an open wound the fit
+    // blends two walls that move apart, and its rotation means nothing. The rotation fades
+    // out as the stretch ratio goes from 1.1 to 1.5.
+    const Eigen::Vector3d sigma = svd.singularValues();
+    const double ratio = sigma[0] / std::max(sigma[2], 1e-12);
+    const double trust = std::clamp((1.5 - ratio) / 0.4, 0.0, 1.0);
+    Eigen::AngleAxisd turn(Eigen::Matrix3d(u * v.transpose()));
+    turn.angle() *= trust;
+    const Eigen::Matrix3d rotation = turn.toRotationMatrix();
+    const Eigen::Vector3d heel = tip + rotation.transpose() * (e.heel - e.tip);
+    r.restShiftMm = std::max({r.restShiftMm, (tip - e.tip).norm(), (heel - e.heel).norm()});
+    return {heel, tip};
+  }
+
+  /// The instruments' swept quads (heel_k, tip_k, tip_k+1, heel_k+1), in rest coordinates:
+  /// the edges as given, or with followTissue each mapped back to rest (restEdge).
+  std::vector<SweptTriangle> sweptOf(const std::vector<InstrumentMotion>& instruments, StepResult& r) {
+    std::vector<SweptTriangle> swept;
+    const bool follow = followTissue && solver;
+    if (follow) restMapper->addParticles(map.body().restPositions);
+    const std::size_t unsettled0 = follow ? restMapper->unsettled() : 0;
+    lastEdges.resize(std::max(lastEdges.size(), instruments.size()));
+    // A triangle that sweeps no area in the world (the blade moving along its own edge, as in
+    // a plunge) sweeps none in the tissue either, however the mapping moves its corners.
+    const double flat = 1e-12 * cellSize * cellSize;
+    const auto sweeps = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+      return !follow || (b - a).cross(c - a).norm() >= flat;
+    };
+    for (std::size_t n = 0; n < instruments.size(); ++n) {
+      const std::vector<EdgePose>& world = instruments[n].poses;
+      std::vector<EdgePose> rest = world;
+      if (follow)
+        for (std::size_t k = 0; k < world.size(); ++k) {
+          // The edge where the last step ended keeps its rest place, so the swept sheet stays
+          // closed between steps (the tissue moved in between).
+          const LastEdge& last = lastEdges[n];
+          const bool same = k == 0 && last.world.heel == world[k].heel && last.world.tip == world[k].tip;
+          rest[k] = same ? last.rest : restEdge(world[k], r);
+        }
+      if (follow && !world.empty()) lastEdges[n] = {world.back(), rest.back()};
+      for (std::size_t k = 0; k + 1 < world.size(); ++k) {
+        const EdgePose &w0 = world[k], &w1 = world[k + 1], &e0 = rest[k], &e1 = rest[k + 1];
+        if (sweeps(w0.heel, w0.tip, w1.tip)) swept.push_back({e0.heel, e0.tip, e1.tip});
+        if (sweeps(w0.heel, w1.tip, w1.heel)) swept.push_back({e0.heel, e1.tip, e1.heel});
+      }
+    }
+    if (follow) r.restUnsettled = restMapper->unsettled() - unsettled0;
+    return swept;
+  }
+
+  Impl(TissueMap m, const SimulationOptions& options)
+      : map(std::move(m)), cutter(map, options.cut), followTissue(options.cutWhereTissueIs) {
     if (options.physics)
       solver = std::make_unique<Solver>(map.body(), *options.physics);
+    cellSize = characteristicCellSize(map.body());
+    if (followTissue && solver)
+      restMapper = std::make_unique<RestMapper>(cellSize);
   }
 
   /// Hands a change of the map's body to the solver; particles split off pinned ones join
@@ -98,15 +180,12 @@ void Simulation::setPins(std::vector<PinGroup> groups) {
 }
 
 StepResult Simulation::step(double endTime, const std::vector<InstrumentMotion>& instruments) {
-  std::vector<SweptTriangle> swept;
-  for (const InstrumentMotion& m : instruments)
-    for (std::size_t k = 0; k + 1 < m.poses.size(); ++k) {
-      const Eigen::Vector3d &h0 = m.poses[k].heel, &t0 = m.poses[k].tip;
-      const Eigen::Vector3d &t1 = m.poses[k + 1].tip, &h1 = m.poses[k + 1].heel;
-      swept.push_back({h0, t0, t1});
-      swept.push_back({h0, t1, h1});
-    }
-  return step(endTime, swept);
+  StepResult mapped;
+  const std::vector<SweptTriangle> swept = impl_->sweptOf(instruments, mapped);
+  StepResult r = step(endTime, swept);
+  r.restShiftMm = mapped.restShiftMm;
+  r.restUnsettled = mapped.restUnsettled;
+  return r;
 }
 
 StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& swept) {

@@ -156,8 +156,13 @@ json toJson(const RunReport& r) {
               {"dissociated_faces", c.dissociatedFaces},
               {"unsupported_cells", c.unsupportedCells},
               {"sliver_cells", c.sliverCells},
+              {"follow_tissue", c.followTissue},
               {"achieved_area_mm2", c.achievedAreaMm2},
               {"swept_area_in_tissue_mm2", c.sweptAreaInTissueMm2}};
+  if (c.followTissue) {
+    cut["rest_shift_max_mm"] = c.restShiftMaxMm;
+    cut["rest_unsettled_points"] = c.restUnsettled;
+  }
   if (c.fidelity) {
     const UncutArea u = uncutArea(*c.fidelity);
     cut["fidelity"] = toJson(*c.fidelity);

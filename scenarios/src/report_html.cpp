@@ -273,6 +273,9 @@ std::string metricTables(const RunReport& r) {
       << row("faces dissociated", fmt(r.cut.dissociatedFaces))
       << row("cells cut along lattice faces (pattern not supported)", fmt(r.cut.unsupportedCells))
       << row("slivers cut along their faces", fmt(r.cut.sliverCells))
+      << row("blade followed the tissue",
+             r.cut.followTissue ? "yes, up to " + fmt(r.cut.restShiftMaxMm, 3, "mm") + " from where it was at rest"
+                                : std::string("no (cut in rest coordinates)"))
       << row("run time", fmt(r.timing.wallS, 3, "s"));
   else
     o << row("fidelity", "no cut was made");

@@ -283,6 +283,7 @@ std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDe
 engine::SimulationOptions simulationOptions(const Scenario& sc, const StagePlan& plan) {
   engine::SimulationOptions o;
   o.cut.mode = sc.cut.mode == CutDef::Mode::Snap ? engine::CutMode::Snap : engine::CutMode::Split;
+  o.cutWhereTissueIs = sc.cut.followTissue;
   if (plan.runs(Stage::Physics)) {
     engine::SolverOptions so;
     so.dt = sc.simulation.dt;
@@ -546,6 +547,8 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
     report.cut.dissociatedFaces += r.cut.dissociatedFaces;
     report.cut.unsupportedCells += r.cut.skippedCells;
     report.cut.sliverCells += r.cut.sliverCells;
+    report.cut.restShiftMaxMm = std::max(report.cut.restShiftMaxMm, r.restShiftMm);
+    report.cut.restUnsettled += r.restUnsettled;
     if (r.touchedTissue && out.firstContact < 0)
       out.firstContact = tb;
     if (r.cut.topologyChanged()) {
@@ -755,6 +758,7 @@ void scoreCut(const Scenario& sc, const engine::Simulation& sim, const Scene& sc
   const auto t0 = Clock::now();
   CutSection& cut = report.cut;
   cut.mode = sc.cut.mode == CutDef::Mode::Snap ? "snap" : "split";
+  cut.followTissue = sc.cut.followTissue && sim.solver() != nullptr; // rigid tissue is where it was
   const double h = scene.cellSize;
   const TriangleSoup achieved = cutWalls(surface);
   const TriangleSoup swept = sweptInsideTissue(sim.cutter().sweptSurface(), scene.field, sc.surfaceIso(), 0.5 * h);

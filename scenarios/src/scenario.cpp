@@ -982,10 +982,13 @@ void readCut(Context& ctx, const TreeNode& n) {
   Checker& c = ctx.c;
   if (!c.isMap(n, "cut"))
     return;
-  c.checkKeys(n, "cut", {"mode", "excise"});
+  c.checkKeys(n, "cut", {"mode", "excise", "follow_tissue"});
   if (const TreeNode* m = n.find("mode"))
     if (auto k = c.choice(*m, "cut.mode", {"split", "snap"}))
       ctx.s.cut.mode = *k == 0 ? CutDef::Mode::Split : CutDef::Mode::Snap;
+  if (const TreeNode* f = n.find("follow_tissue"))
+    if (auto b = c.boolean(*f, "cut.follow_tissue"))
+      ctx.s.cut.followTissue = *b;
   const TreeNode* e = n.find("excise");
   if (!e)
     return;

@@ -11,3 +11,4 @@ incise_add_test(NAME solver_topology_test SOURCES solver_topology_test.cpp LIBS 
 incise_add_test(NAME simulation_test SOURCES simulation_test.cpp LIBS incise_engine)
 incise_add_test(NAME row_slots_test SOURCES row_slots_test.cpp LIBS incise_engine)
 incise_add_test(NAME plausibility_test SOURCES plausibility_test.cpp LIBS incise_engine)
+incise_add_test(NAME rest_mapping_test SOURCES rest_mapping_test.cpp LIBS incise_engine)

@@ -4,6 +4,7 @@
 #include <array>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 #include "test_slab.h"
@@ -74,7 +75,75 @@ bool healthyAfterCut(const MapValidation& v) {
          v.massRelativeError < 1e-9;
 }
 
+/// An oblique incision into a 14 x 10 x 6 slab whose base was first moved rigidly by
+/// x -> a x + b (every particle of the bottom face pinned on its own path, no gravity; one
+/// second to settle), by a blade whose path is moved the same way. The blade leans across
+/// its path and reaches 3.7 mm deep, off the lattice. Returns the swept surface (rest mm).
+std::vector<SweptTriangle> cutMovedSlab(const Eigen::Matrix3d& a, const Eigen::Vector3d& b, bool follow,
+                                        double* outShift = nullptr) {
+  SimulationOptions o = physics();
+  o.physics->gravity = Eigen::Vector3d::Zero();
+  o.physics->iterations = 6;
+  o.cutWhereTissueIs = follow;
+  Simulation sim(slab(14, 10, 6), o);
+  std::vector<PinGroup> pins;
+  const BodyDef& body = sim.map().body();
+  for (std::uint32_t p = 0; p < body.particleCount(); ++p)
+    if (body.restPositions[p].z() < 0.5) {
+      const Eigen::Vector3d shift = (a - Eigen::Matrix3d::Identity()) * body.restPositions[p] + b;
+      pins.push_back({{p}, [shift](double) { return shift; }});
+    }
+  sim.setPins(std::move(pins));
+  double t = 0;
+  for (int s = 0; s < 60; ++s) sim.step(t += 1.0 / 60.0, std::vector<InstrumentMotion>{});
+  const Eigen::Vector3d heel(2.6, 1.0, 9.0), tip(3.4, 1.4, 2.3), along(9.0, 6.0, 0.0);
+  double shift = 0;
+  const int steps = 12;
+  for (int s = 0; s < steps; ++s) {
+    InstrumentMotion m;
+    for (int k = 0; k <= 1; ++k) {
+      const Eigen::Vector3d d = along * (double(s + k) / steps);
+      m.poses.push_back({a * (heel + d) + b, a * (tip + d) + b});
+    }
+    const StepResult r = sim.step(t += 1.0 / 60.0, {m});
+    EXPECT_TRUE(r.unstable.empty()) << r.unstable;
+    shift = std::max(shift, r.restShiftMm);
+  }
+  if (outShift) *outShift = shift;
+  return sim.cutter().sweptSurface();
+}
+
+double largestDistance(const std::vector<SweptTriangle>& u, const std::vector<SweptTriangle>& v) {
+  EXPECT_EQ(u.size(), v.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < std::min(u.size(), v.size()); ++k)
+    for (int i = 0; i < 3; ++i) worst = std::max(worst, (u[k][i] - v[k][i]).norm());
+  return worst;
+}
+
 } // namespace
+
+TEST(Simulation, TheBladeCutsTheTissueWhereItIsNow) {
+  // The same incision, on a slab at rest and on one whose base was moved 5 mm down (and, in
+  // the second case, also turned by 5 degrees), the blade following the moved slab: mapped
+  // back through the tissue's displacement, the cut lands at the same rest place within
+  // 0.1 mm. Without the mapping it lands 5 mm off.
+  const Eigen::Matrix3d still = Eigen::Matrix3d::Identity();
+  const Eigen::Vector3d down(0, 0, -5);
+  const std::vector<SweptTriangle> atRest = cutMovedSlab(still, Eigen::Vector3d::Zero(), true);
+  double shift = 0;
+  const double moved = largestDistance(cutMovedSlab(still, down, true, &shift), atRest);
+  const Eigen::Matrix3d turn = Eigen::AngleAxisd(5.0 * M_PI / 180.0, Eigen::Vector3d(0.3, 1, 0).normalized()).matrix();
+  const double turned = largestDistance(cutMovedSlab(turn, down, true), atRest);
+  const double ghost = (cutMovedSlab(still, down, false).front()[0] - atRest.front()[0]).norm();
+  std::cout << "[cut where the tissue is] rest-space cut off by " << moved << " mm (moved 5 mm), " << turned
+            << " mm (moved and turned), " << ghost << " mm without following; largest blade shift " << shift
+            << " mm\n";
+  EXPECT_LT(moved, 0.1);
+  EXPECT_LT(turned, 0.1);
+  EXPECT_GT(ghost, 4.0);
+  EXPECT_NEAR(shift, 5.0, 0.1);
+}
 
 TEST(Simulation, StepsWithCutsKeepTheMapValidAndTheMass) {
   Simulation sim(slab(8, 6, 4), physics());

@@ -419,6 +419,8 @@ TEST(Scenario, Overrides) {
   EXPECT_DOUBLE_EQ(s.simulation.dt, 0.02);
   EXPECT_EQ(s.simulation.steps, 50);
   EXPECT_EQ(s.cut.mode, CutDef::Mode::Snap);
+  EXPECT_FALSE(s.cut.followTissue);
+  EXPECT_TRUE(parse(kBase, {"cut.follow_tissue=true"}).cut.followTissue);
   EXPECT_DOUBLE_EQ(s.tissues[0].material.youngsModulus, 80e3);
   EXPECT_EQ(s.simulation.gravity, Eigen::Vector3d::Zero());
   ASSERT_TRUE(s.hasRender());
@@ -449,6 +451,8 @@ TEST(Scenario, OverrideErrorsNameTheOverride) {
             "tissues[0].material.youngs_modulus_kpa");
   EXPECT_EQ(errorsOf(kBase, {"name.x=1"})[0], "--set name.x=1: name is not a map (it is 'base')");
   EXPECT_EQ(errorsOf(kBase, {"simulation.dt=[1"})[0].rfind("--set simulation.dt=[1: the value is not valid YAML", 0),
+            0u);
+  EXPECT_EQ(errorsOf(kBase, {"cut.follow_tissue=maybe"})[0].rfind("--set cut.follow_tissue=maybe: cut.follow_tissue", 0),
             0u);
   // File errors and override errors come together.
   const auto both = errorsOf(withLine(11, "  dt: 0.5"), {"cut.mode=x"});

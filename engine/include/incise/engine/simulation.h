@@ -52,6 +52,11 @@ struct PinGroup {
 struct SimulationOptions {
   CutSettings cut;                        ///< cutter settings
   std::optional<SolverOptions> physics;   ///< none: the tissue is rigid and no solver exists
+  /// Cut where the tissue is: the instruments' edges (world mm) are mapped back to rest
+  /// coordinates through the tissue's current displacement (RestMapper) before they cut.
+  /// Off: they cut in rest coordinates as given (the tissue as it was at rest). No effect
+  /// on rigid tissue, whose current and rest positions are the same.
+  bool cutWhereTissueIs = false;
 };
 
 /// What one step did.
@@ -62,6 +67,10 @@ struct StepResult {
   double topologyMs = 0;       ///< time the solver spent taking the topology change
   double physicsMs = 0;        ///< time in the solver step
   std::string unstable;        ///< non-empty when the solver gave up (UnstableError text)
+  /// With cutWhereTissueIs: the largest distance between an edge's end and its rest place
+  /// this step (mm), and the tips whose mapping did not settle.
+  double restShiftMm = 0;
+  std::size_t restUnsettled = 0;
 };
 
 class Simulation {
@@ -80,7 +89,11 @@ public:
 
   /// Advances by one step of the solver's dt, ending at time @p endTime (s): the instruments'
   /// motions over the step sweep quads (heel_k, tip_k, tip_k+1, heel_k+1, two triangles
-  /// each), then cut, topology change and physics as above.
+  /// each), then cut, topology change and physics as above. With cutWhereTissueIs each edge
+  /// is first taken to rest coordinates: its tip mapped back through the tissue's current
+  /// displacement, the edge turned back by the tissue's rotation there, so the quads follow
+  /// the tissue's current place. A quad that sweeps no area in the world (a plunge along the
+  /// edge) is left out.
   StepResult step(double endTime, const std::vector<InstrumentMotion>& instruments);
   /// The same step from swept triangles already built by the caller (rest coordinates, mm).
   StepResult step(double endTime, const std::vector<SweptTriangle>& swept);

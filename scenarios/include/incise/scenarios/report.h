@@ -50,6 +50,9 @@ struct CutSection {
   std::size_t dissociatedFaces = 0;    ///< faces turned into pairs of cut walls
   std::size_t unsupportedCells = 0;    ///< crossed cells whose cut pattern is not supported
   std::size_t sliverCells = 0;         ///< cells too thin to split again, cut along their faces
+  bool followTissue = false;           ///< the blade cut the tissue where it was each step (cut.follow_tissue)
+  double restShiftMaxMm = 0;           ///< with followTissue: largest distance from a blade end to its rest place, mm
+  std::size_t restUnsettled = 0;       ///< with followTissue: blade tips whose mapping did not settle
   double achievedAreaMm2 = 0;          ///< area of the cut walls (one side), mm^2
   double sweptAreaInTissueMm2 = 0;     ///< area of the swept surface inside tissue, mm^2
   std::optional<SurfaceDistance> fidelity; ///< achieved against swept (when either exists)

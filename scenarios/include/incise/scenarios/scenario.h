@@ -151,6 +151,9 @@ struct CutDef {
   };
   Mode mode = Mode::Split;
   std::optional<ExciseDef> excise; ///< unset: nothing is removed
+  /// follow_tissue: the blade cuts the tissue where it is now (its edge mapped back to rest
+  /// coordinates through the current displacement), not where it was at rest.
+  bool followTissue = false;
 };
 
 /// The view.
