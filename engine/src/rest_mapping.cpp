@@ -66,6 +66,7 @@ RestMapper::Fit RestMapper::linearFit(const Eigen::Vector3d& rest, double radius
   });
   Fit fit;
   fit.nearest = std::sqrt(nearest) * radius;
+  if (moment(0, 0) > 0.0) fit.mean = rhs.row(0).transpose() / moment(0, 0);
   fit.weight = moment(0, 0);
   if (!(fit.weight > 0.0)) return fit;
   const Eigen::Vector3d mean = moment.block<3, 1>(1, 0) / fit.weight;
@@ -118,9 +119,13 @@ RestMapper::Fit RestMapper::field(const Eigen::Vector3d& rest, const std::vector
   const Fit far = linearFit(rest, kFar * radius_, current, masses, nullptr);
   // Ramped by the distance to the nearest particle (continuous): whole within half the reach.
   const double farShare = std::clamp(2.0 * (1.0 - far.nearest / (kFar * radius_)), 0.0, 1.0);
+  // The linear fit extrapolates only a near radius into the air; beyond twice that the
+  // neighbourhood's mean displacement takes over (a slope carried far out of the tissue would
+  // throw points in the air centimetres away).
+  const double linear = std::clamp(2.0 - far.nearest / radius_, 0.0, 1.0);
   Fit out;
-  out.value = farShare * far.value + (1.0 - farShare) * meanDisplacement_;
-  out.slope = farShare * far.slope;
+  out.value = farShare * (linear * far.value + (1.0 - linear) * far.mean) + (1.0 - farShare) * meanDisplacement_;
+  out.slope = (farShare * linear) * far.slope;
   if (!(near.weight > 0.0)) return out;
   const Fit guided = linearFit(rest, radius_, current, masses, &far.slope);
   const double nearShare = std::min(1.0, near.weight / kFull);

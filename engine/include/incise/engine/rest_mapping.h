@@ -6,8 +6,9 @@
 // (1 - d^2 / R^2)^2 within R = 2 cells, which reproduces any affine motion exactly. Near the
 // surface and in the air (a sparse or flat neighbourhood within R) the same fit over 4 R
 // supplies the slope and, further out, the value, so the field stays continuous into the air
-// and still reproduces an affine motion there; out of every particle's reach it blends into
-// the body's mean displacement. A world point x maps to the rest point X with X + u(X) = x,
+// and still reproduces an affine motion up to R beyond the tissue; from R to 2 R out it blends
+// into that neighbourhood's mean displacement (a slope extrapolated far would throw points in
+// the air about), and out of every particle's reach into the body's mean displacement. A world point x maps to the rest point X with X + u(X) = x,
 // found by Newton's method with the fit's slope as the gradient (I + slope is the deformation
 // gradient, invertible wherever the tissue is not inverted).
 //
@@ -65,6 +66,7 @@ private:
     double spread = 0.0;  ///< smallest variance of the neighbours' offsets, in radius^2
     double nearest = 0.0; ///< distance to the nearest particle (the radius when none), mm
     double support = 0.0; ///< the near neighbourhood's share in the result, [0, 1]
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero(); ///< the weighted mean displacement, mm
   };
   /// The moving-least-squares linear fit of the displacement at @p rest over @p radius, its
   /// undetermined slope taken from @p priorSlope (zero when null).
