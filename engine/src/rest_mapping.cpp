@@ -1,4 +1,4 @@
-// RestMapper: moving-least-squares displacement and its inversion by fixed-point iteration.
+// RestMapper: moving-least-squares displacement and its inversion by Newton's method.
 #include "incise/engine/rest_mapping.h"
 
 #include <algorithm>
@@ -10,22 +10,32 @@ namespace incise::engine {
 
 namespace {
 constexpr int kIterations = 40;
-constexpr double kSettled = 1e-7; // of a cell: the fixed point's step that ends the iteration
-constexpr double kFar = 4.0;      // the mean displacement's radius, in near radii
+constexpr double kSettled = 1e-7; // of a cell: the residual that ends the iteration
+constexpr double kFar = 4.0;      // the wide fit's radius, in near radii
 } // namespace
 
 RestMapper::RestMapper(double cellSize) : radius_(2.0 * cellSize), bucket_(2.0 * cellSize) {}
 
-std::int64_t RestMapper::keyOf(const Eigen::Vector3d& p) const {
-  const auto c = [&](double v) { return static_cast<std::int64_t>(std::floor(v / bucket_)) & 0x1fffff; };
-  return c(p.x()) | (c(p.y()) << 21) | (c(p.z()) << 42);
+std::int64_t RestMapper::keyOf(std::int64_t i, std::int64_t j, std::int64_t k) {
+  return (i & 0x1fffff) | ((j & 0x1fffff) << 21) | ((k & 0x1fffff) << 42);
 }
 
-void RestMapper::addParticles(const std::vector<Eigen::Vector3d>& rest) {
+void RestMapper::update(const std::vector<Eigen::Vector3d>& rest, const std::vector<Eigen::Vector3d>& current,
+                        const std::vector<double>& masses) {
+  const auto bucketOf = [&](double v) { return static_cast<std::int64_t>(std::floor(v / bucket_)); };
   for (std::size_t p = rest_.size(); p < rest.size(); ++p) {
     rest_.push_back(rest[p]);
-    grid_[keyOf(rest[p])].push_back(static_cast<std::uint32_t>(p));
+    grid_[keyOf(bucketOf(rest[p].x()), bucketOf(rest[p].y()), bucketOf(rest[p].z()))].push_back(
+        static_cast<std::uint32_t>(p));
   }
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  double count = 0.0;
+  for (std::size_t p = 0; p < std::min(rest_.size(), current.size()); ++p)
+    if (p >= masses.size() || masses[p] > 0.0) {
+      sum += current[p] - rest_[p];
+      count += 1.0;
+    }
+  meanDisplacement_ = count > 0.0 ? Eigen::Vector3d(sum / count) : Eigen::Vector3d::Zero();
 }
 
 template <class Visit>
@@ -37,7 +47,7 @@ void RestMapper::forEachWithin(const Eigen::Vector3d& rest, double radius, const
   for (std::int64_t k = lo(rest.z()); k <= hi(rest.z()); ++k)
     for (std::int64_t j = lo(rest.y()); j <= hi(rest.y()); ++j)
       for (std::int64_t i = lo(rest.x()); i <= hi(rest.x()); ++i) {
-        const auto it = grid_.find((i & 0x1fffff) | ((j & 0x1fffff) << 21) | ((k & 0x1fffff) << 42));
+        const auto it = grid_.find(keyOf(i, j, k));
         if (it == grid_.end()) continue;
         for (std::uint32_t p : it->second) {
           if (p >= current.size() || (p < masses.size() && !(masses[p] > 0.0))) continue;
@@ -87,32 +97,12 @@ RestMapper::Fit RestMapper::linearFit(const Eigen::Vector3d& rest, double radius
   return fit;
 }
 
-void RestMapper::beginStep(const std::vector<Eigen::Vector3d>& current, const std::vector<double>& masses) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  double count = 0.0;
-  for (std::size_t p = 0; p < std::min(rest_.size(), current.size()); ++p)
-    if (p >= masses.size() || masses[p] > 0.0) {
-      sum += current[p] - rest_[p];
-      count += 1.0;
-    }
-  meanDisplacement_ = count > 0.0 ? Eigen::Vector3d(sum / count) : Eigen::Vector3d::Zero();
-}
-
-Eigen::Vector3d RestMapper::displacementAt(const Eigen::Vector3d& rest, const std::vector<Eigen::Vector3d>& current,
-                                           const std::vector<double>& masses) const {
-  return field(rest, current, masses).value;
-}
-
 RestMapper::Fit RestMapper::field(const Eigen::Vector3d& rest, const std::vector<Eigen::Vector3d>& current,
                                   const std::vector<double>& masses) const {
   const Fit near = linearFit(rest, radius_, current, masses, nullptr);
   // A full, three-dimensional neighbourhood: the near fit alone.
   constexpr double kFull = 4.0, kSpread = 0.01;
-  if (near.weight >= kFull && near.spread >= kSpread) {
-    Fit full = near;
-    full.support = 1.0;
-    return full;
-  }
+  if (near.weight >= kFull && near.spread >= kSpread) return near;
   // Towards the surface and into the air: the fit over kFar R gives the slope the near one
   // lacks and the value where it has too few particles; beyond every particle's reach it
   // blends into the body's mean displacement. Each blend weight falls continuously to zero.
@@ -129,19 +119,13 @@ RestMapper::Fit RestMapper::field(const Eigen::Vector3d& rest, const std::vector
   if (!(near.weight > 0.0)) return out;
   const Fit guided = linearFit(rest, radius_, current, masses, &far.slope);
   const double nearShare = std::min(1.0, near.weight / kFull);
-  out.support = nearShare;
   out.value = nearShare * guided.value + (1.0 - nearShare) * out.value;
   out.slope = nearShare * guided.slope + (1.0 - nearShare) * out.slope;
   return out;
 }
 
 Eigen::Vector3d RestMapper::toRest(const Eigen::Vector3d& x, const std::vector<Eigen::Vector3d>& current,
-                                   const std::vector<double>& masses, double* outSupport) {
-  if (current.data() != stepPositions_ || current.size() != stepCount_) {
-    beginStep(current, masses);
-    stepPositions_ = current.data();
-    stepCount_ = current.size();
-  }
+                                   const std::vector<double>& masses) {
   // Newton on X + u(X) = x with the fit's slope for u's gradient (I + slope is the
   // deformation gradient, invertible where the tissue is not inverted: across an open wound
   // too, where the fixed-point iteration X <- x - u(X) would diverge). Steps are limited to
@@ -151,7 +135,6 @@ Eigen::Vector3d RestMapper::toRest(const Eigen::Vector3d& x, const std::vector<E
   for (int it = 0; it < kIterations; ++it) {
     const Fit f = field(rest, current, masses);
     const Eigen::Vector3d r = rest + f.value - x;
-    if (outSupport) *outSupport = f.support;
     if (r.norm() < settled) return rest;
     const Eigen::Matrix3d jac = Eigen::Matrix3d::Identity() + f.slope;
     Eigen::Vector3d step = -0.5 * r;

@@ -1,19 +1,18 @@
 // Simulation: the order of a step (cut, topology change, physics) and the pins' paths.
 #include "incise/engine/simulation.h"
 
-#include <Eigen/Geometry>
-#include <Eigen/SVD>
-
-#include "incise/engine/clusters.h"
-#include "incise/engine/rest_mapping.h"
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+
 #include "incise/base/error.h"
 #include "incise/base/stopwatch.h"
+#include "incise/engine/clusters.h"
+#include "incise/engine/rest_mapping.h"
 
 namespace incise::engine {
 
@@ -69,7 +68,7 @@ struct Simulation::Impl {
   std::vector<SweptTriangle> sweptOf(const std::vector<InstrumentMotion>& instruments, StepResult& r) {
     std::vector<SweptTriangle> swept;
     const bool follow = followTissue && solver;
-    if (follow) restMapper->addParticles(map.body().restPositions);
+    if (follow) restMapper->update(map.body().restPositions, solver->positions(), map.body().masses);
     const std::size_t unsettled0 = follow ? restMapper->unsettled() : 0;
     lastEdges.resize(std::max(lastEdges.size(), instruments.size()));
     // A triangle that sweeps no area in the world (the blade moving along its own edge, as in

@@ -34,7 +34,7 @@ Eigen::Matrix3d rotationAndStretch() {
 TEST(RestMapper, TissueAtRestMapsEveryPointToItself) {
   const Moved m = affinelyMoved(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
   RestMapper mapper(1.0);
-  mapper.addParticles(m.body.restPositions);
+  mapper.update(m.body.restPositions, m.current, m.body.masses);
   for (const Eigen::Vector3d& x : {Eigen::Vector3d(4.3, 3.7, 2.2), Eigen::Vector3d(0, 0, 6), Eigen::Vector3d(5, 4, 9.5),
                                    Eigen::Vector3d(-30, 0, 0)})
     EXPECT_EQ(mapper.toRest(x, m.current, m.body.masses), x);
@@ -47,7 +47,7 @@ TEST(RestMapper, AnAffineMotionIsUndoneExactlyInsideAndOnTheSurface) {
   const Eigen::Vector3d b(1.5, -2.0, -5.0);
   const Moved m = affinelyMoved(a, b);
   RestMapper mapper(1.0);
-  mapper.addParticles(m.body.restPositions);
+  mapper.update(m.body.restPositions, m.current, m.body.masses);
   for (const Eigen::Vector3d& rest : {Eigen::Vector3d(4.3, 3.7, 2.2), Eigen::Vector3d(6.1, 2.35, 6.0),
                                       Eigen::Vector3d(0.0, 5.5, 3.3), Eigen::Vector3d(10, 8, 6),
                                       Eigen::Vector3d(0.37, 0.0, 0.81)}) {
@@ -65,7 +65,7 @@ TEST(RestMapper, TheMapStaysContinuousIntoTheAir) {
   const Eigen::Vector3d b(0.0, 0.0, -5.0);
   const Moved m = affinelyMoved(a, b);
   RestMapper mapper(1.0);
-  mapper.addParticles(m.body.restPositions);
+  mapper.update(m.body.restPositions, m.current, m.body.masses);
   Eigen::Vector3d previous = mapper.toRest(a * Eigen::Vector3d(5.2, 4.1, 3.0) + b, m.current, m.body.masses);
   const double stepMm = 0.05;
   for (int k = 1; k <= 260; ++k) {
@@ -95,7 +95,7 @@ TEST(RestMapper, APointInAnOpenWoundMapsBetweenItsWalls) {
     }
   }
   RestMapper mapper(1.0);
-  mapper.addParticles(m.body.restPositions);
+  mapper.update(m.body.restPositions, m.current, m.body.masses);
   double previous = -1e9;
   for (int k = 0; k <= 100; ++k) {
     const double y = -1.0 + 10.0 * k / 100.0; // world: from 2 mm inside one side to 2 mm into the other
@@ -119,7 +119,7 @@ TEST(RestMapper, RemovedParticlesTakeNoPart) {
       m.current[p] = Eigen::Vector3d(100, 100, 100);
     }
   RestMapper mapper(1.0);
-  mapper.addParticles(m.body.restPositions);
+  mapper.update(m.body.restPositions, m.current, m.body.masses);
   const Eigen::Vector3d rest(4.5, 4.0, 3.0);
   EXPECT_LT((mapper.toRest(rest + Eigen::Vector3d(0, 0, -2), m.current, m.body.masses) - rest).norm(), 1e-9);
 }

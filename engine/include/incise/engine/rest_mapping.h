@@ -30,21 +30,18 @@ public:
   /// @param[in] cellSize the lattice's cell size, mm (> 0): sets the interpolation radius
   explicit RestMapper(double cellSize);
 
-  /// Indexes the rest positions of particles not seen before (rest positions never move; a
-  /// cut only appends particles).
-  void addParticles(const std::vector<Eigen::Vector3d>& rest);
+  /// Takes a step's state: indexes the rest positions of particles not seen before (rest
+  /// positions never move; a cut only appends particles) and the body's mean displacement at
+  /// @p current (for points out of every particle's reach). Call it whenever the particles
+  /// moved or were added, before mapping.
+  void update(const std::vector<Eigen::Vector3d>& rest, const std::vector<Eigen::Vector3d>& current,
+              const std::vector<double>& masses);
 
   /// The rest point that sits at world point @p x when the particles are at @p current
-  /// (same order and size as the rest positions given to addParticles). Particles of zero
-  /// mass in @p masses (removed by an excision) take no part. mm.
-  /// @param[out] outSupport  when given: how much tissue surrounds the rest point, 0 (none
-  ///                          within two cells) to 1 (a full neighbourhood)
+  /// (as given to the last update). Particles of zero mass in @p masses (removed by an
+  /// excision) take no part. mm.
   Eigen::Vector3d toRest(const Eigen::Vector3d& x, const std::vector<Eigen::Vector3d>& current,
-                         const std::vector<double>& masses, double* outSupport = nullptr);
-
-  /// The interpolated displacement at rest point @p rest, mm.
-  Eigen::Vector3d displacementAt(const Eigen::Vector3d& rest, const std::vector<Eigen::Vector3d>& current,
-                                 const std::vector<double>& masses) const;
+                         const std::vector<double>& masses);
 
   /// The interpolated displacement's gradient at rest point @p rest.
   Eigen::Matrix3d gradientAt(const Eigen::Vector3d& rest, const std::vector<Eigen::Vector3d>& current,
@@ -56,30 +53,28 @@ public:
   std::size_t unsettled() const { return unsettled_; }
 
 private:
-  std::int64_t keyOf(const Eigen::Vector3d& p) const;
-  /// Calls visit(d, |d|^2 / radius^2, displacement) for every live particle within @p radius of
-  /// @p rest, d its rest offset from @p rest.
   struct Fit {
     Eigen::Vector3d value = Eigen::Vector3d::Zero();  ///< displacement at the point, mm
     Eigen::Matrix3d slope = Eigen::Matrix3d::Zero();  ///< its gradient
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();   ///< the weighted mean displacement, mm
     double weight = 0.0;  ///< sum of the weights
     double spread = 0.0;  ///< smallest variance of the neighbours' offsets, in radius^2
     double nearest = 0.0; ///< distance to the nearest particle (the radius when none), mm
-    double support = 0.0; ///< the near neighbourhood's share in the result, [0, 1]
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero(); ///< the weighted mean displacement, mm
   };
+  /// The grid key of bucket (i, j, k).
+  static std::int64_t keyOf(std::int64_t i, std::int64_t j, std::int64_t k);
+  /// Calls visit(d, |d|^2 / radius^2, displacement) for every live particle within @p radius of
+  /// @p rest, d its rest offset from @p rest.
+  template <class Visit>
+  void forEachWithin(const Eigen::Vector3d& rest, double radius, const std::vector<Eigen::Vector3d>& current,
+                     const std::vector<double>& masses, Visit&& visit) const;
   /// The moving-least-squares linear fit of the displacement at @p rest over @p radius, its
   /// undetermined slope taken from @p priorSlope (zero when null).
   Fit linearFit(const Eigen::Vector3d& rest, double radius, const std::vector<Eigen::Vector3d>& current,
                 const std::vector<double>& masses, const Eigen::Matrix3d* priorSlope) const;
-  /// The body's mean displacement (for points out of every particle's reach).
-  void beginStep(const std::vector<Eigen::Vector3d>& current, const std::vector<double>& masses);
   /// The displacement and its gradient at @p rest.
   Fit field(const Eigen::Vector3d& rest, const std::vector<Eigen::Vector3d>& current,
             const std::vector<double>& masses) const;
-  template <class Visit>
-  void forEachWithin(const Eigen::Vector3d& rest, double radius, const std::vector<Eigen::Vector3d>& current,
-                     const std::vector<double>& masses, Visit&& visit) const;
 
   double radius_;
   double bucket_;
@@ -87,8 +82,6 @@ private:
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> grid_;
   std::size_t unsettled_ = 0;
   Eigen::Vector3d meanDisplacement_ = Eigen::Vector3d::Zero();
-  const Eigen::Vector3d* stepPositions_ = nullptr; // the positions meanDisplacement_ is of
-  std::size_t stepCount_ = 0;
 };
 
 } // namespace incise::engine
