@@ -524,6 +524,46 @@ double TissueMap::totalEdgeStiffness() const {
   return s;
 }
 
+namespace {
+
+/// Triangulates the boundary face of forward dart @p d (marking its darts with @p mark):
+/// emit(particles, tag) once per triangle, counter-clockwise seen from outside.
+template <class Emit>
+void triangulateBoundaryFace(const TissueMap::Impl& m, gm::LCC::Dart_const_handle d,
+                             gm::LCC::size_type mark, std::vector<std::uint32_t>& poly, Emit&& emit) {
+  poly.clear();
+  // The fan starts at the marked apex, else at the lowest particle id, so the triangles do
+  // not depend on the dart a walk starts from.
+  std::size_t apex = 0;
+  bool marked = false;
+  forEachFaceDart(m.lcc, d, [&](gm::LCC::Dart_const_handle e) {
+    m.lcc.mark(e, mark);
+    const std::uint32_t p = m.lcc.attribute<0>(e)->info();
+    if (m.lcc.is_marked(e, m.apexMark)) {
+      apex = poly.size();
+      marked = true;
+    } else if (!marked && !poly.empty() && p < poly[apex]) {
+      apex = poly.size();
+    }
+    poly.push_back(p);
+  });
+  std::rotate(poly.begin(), poly.begin() + std::ptrdiff_t(apex), poly.end());
+  const std::uint8_t tag = std::uint8_t(!m.lcc.is_marked(d, m.cutMark) ? FaceTag::Surface
+                                        : m.lcc.is_marked(d, m.backMark) ? FaceTag::CutWallBack
+                                                                         : FaceTag::CutWall);
+  // The darts' order is outward in lattice index space; a mirroring matrix reverses it.
+  for (std::size_t k = 1; k + 1 < poly.size(); ++k)
+    emit(m.mirrored ? std::array<std::uint32_t, 3>{poly[0], poly[k + 1], poly[k]}
+                    : std::array<std::uint32_t, 3>{poly[0], poly[k], poly[k + 1]},
+         tag);
+}
+
+bool startsBoundaryFace(const TissueMap::Impl& m, gm::LCC::Dart_const_handle d, gm::LCC::size_type mark) {
+  return m.lcc.is_free<3>(d) && m.lcc.is_marked(d, m.forwardMark) && !m.lcc.is_marked(d, mark);
+}
+
+} // namespace
+
 SurfaceMesh TissueMap::boundary() const {
   const Impl& m = *impl_;
   SurfaceMesh out;
@@ -539,30 +579,40 @@ SurfaceMesh TissueMap::boundary() const {
   auto mark = m.lcc.get_new_mark();
   std::vector<std::uint32_t> poly;
   for (auto d = m.lcc.darts().begin(); d != m.lcc.darts().end(); ++d) {
-    if (!m.lcc.is_free<3>(d) || !m.lcc.is_marked(d, m.forwardMark) || m.lcc.is_marked(d, mark))
+    if (!startsBoundaryFace(m, d, mark))
       continue;
-    poly.clear();
-    std::size_t apex = 0;
-    forEachFaceDart(m.lcc, d, [&](gm::LCC::Dart_const_handle e) {
-      m.lcc.mark(e, mark);
-      if (m.lcc.is_marked(e, m.apexMark))
-        apex = poly.size();
-      poly.push_back(vertexIndex(m.lcc.attribute<0>(e)->info()));
-    });
-    std::rotate(poly.begin(), poly.begin() + apex, poly.end());
     const std::uint8_t tissue = m.cellTissue[m.lcc.attribute<3>(d)->info()];
-    const std::uint8_t tag = std::uint8_t(!m.lcc.is_marked(d, m.cutMark) ? FaceTag::Surface
-                                          : m.lcc.is_marked(d, m.backMark) ? FaceTag::CutWallBack
-                                                                           : FaceTag::CutWall);
-    // The darts' order is outward in lattice index space; a mirroring matrix reverses it.
-    for (std::size_t k = 1; k + 1 < poly.size(); ++k) {
-      out.triangles.push_back(m.mirrored ? std::array<std::uint32_t, 3>{poly[0], poly[k + 1], poly[k]}
-                                         : std::array<std::uint32_t, 3>{poly[0], poly[k], poly[k + 1]});
+    triangulateBoundaryFace(m, d, mark, poly, [&](const std::array<std::uint32_t, 3>& t, std::uint8_t tag) {
+      out.triangles.push_back({vertexIndex(t[0]), vertexIndex(t[1]), vertexIndex(t[2])});
       out.triangleTissue.push_back(tissue);
       out.triangleTag.push_back(tag);
-    }
+    });
   }
   m.lcc.unmark_all(mark);
+  m.lcc.free_mark(mark);
+  return out;
+}
+
+std::vector<BoundaryTriangle> TissueMap::boundaryTriangles(const std::vector<std::uint32_t>& cells) const {
+  const Impl& m = *impl_;
+  std::vector<BoundaryTriangle> out;
+  auto mark = m.lcc.get_new_mark();
+  std::vector<std::uint32_t> poly;
+  std::vector<gm::LCC::Dart_const_handle> marked;
+  for (std::uint32_t c : cells) {
+    if (c >= m.cellAlive.size() || !m.cellAlive[c])
+      continue;
+    for (auto d = m.lcc.darts_of_orbit<0, 1, 2>(m.cellAttr[c]->dart()).begin(); d.cont(); ++d) {
+      if (!startsBoundaryFace(m, d, mark))
+        continue;
+      triangulateBoundaryFace(m, d, mark, poly, [&](const std::array<std::uint32_t, 3>& t, std::uint8_t tag) {
+        out.push_back({t, c, tag});
+      });
+      forEachFaceDart(m.lcc, d, [&](gm::LCC::Dart_const_handle e) { marked.push_back(e); });
+    }
+  }
+  for (auto d : marked)
+    m.lcc.unmark(d, mark);
   m.lcc.free_mark(mark);
   return out;
 }

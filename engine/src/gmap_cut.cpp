@@ -154,9 +154,12 @@ struct Cutter::Impl {
     std::vector<std::uint32_t> stale; ///< cells whose alpha3 links changed since the last read
   };
   mutable Adjacency adjacency;
+  /// Cells whose alpha3 links changed this step (their boundary faces did).
+  std::vector<std::uint32_t> stepLinkCells;
   void faceLinksChanged(std::uint32_t c) {
     if (adjacency.built)
       adjacency.stale.push_back(c);
+    stepLinkCells.push_back(c);
   }
 
   /// The distinct cells sewn to cell @p c, read from its darts.
@@ -229,6 +232,7 @@ struct Cutter::Impl {
   }
 
   void beginStep() {
+    stepLinkCells.clear();
     stepParticles = std::uint32_t(m.rest.size());
     stepCells = std::uint32_t(m.cellVolume.size());
   }
@@ -278,6 +282,12 @@ struct Cutter::Impl {
     touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
     m.replaceCellRows(cells, rows);
     rowEdits.clear();
+    std::vector<std::uint32_t>& boundary = change.boundaryCells;
+    boundary = stepLinkCells;
+    for (const auto* list : {&cells, &change.changedCells, &change.newCells, &change.removedCells})
+      boundary.insert(boundary.end(), list->begin(), list->end());
+    std::sort(boundary.begin(), boundary.end());
+    boundary.erase(std::unique(boundary.begin(), boundary.end()), boundary.end());
     m.body.edges.resize(m.edgeAttr.size(), {0, 0});
     for (std::uint32_t e : dirtyEdges)
       m.body.edges[e] = m.edgeEndsOf(e);

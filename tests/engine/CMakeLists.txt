@@ -12,3 +12,4 @@ incise_add_test(NAME simulation_test SOURCES simulation_test.cpp LIBS incise_eng
 incise_add_test(NAME row_slots_test SOURCES row_slots_test.cpp LIBS incise_engine)
 incise_add_test(NAME plausibility_test SOURCES plausibility_test.cpp LIBS incise_engine)
 incise_add_test(NAME rest_mapping_test SOURCES rest_mapping_test.cpp LIBS incise_engine)
+incise_add_test(NAME surface_bvh_test SOURCES surface_bvh_test.cpp LIBS incise_engine)

@@ -6,6 +6,9 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "bvh_check.h"
+#include "incise/engine/surface_bvh.h"
+
 using namespace incise::engine;
 
 namespace {
@@ -116,8 +119,12 @@ double cutWallAreaAfter(const Slab& slab, const std::vector<std::vector<SweptTri
   TissueMap map = slab.build();
   const double mass0 = map.totalMass();
   Cutter cutter(map, CutSettings{mode});
+  SurfaceBvh bvh;
+  bvh.build(map, map.body().restPositions);
   for (const auto& s : steps) {
     const CutChange ch = cutter.cut(s);
+    bvh.update(map, ch.boundaryCells, map.body().restPositions);
+    EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
     if (frontCells)
       *frontCells += ch.frontCells;
     if (frontSnaps)
@@ -137,8 +144,13 @@ CutOutcome cutSlab(const Slab& slab, const std::vector<std::vector<SweptTriangle
   const double mass0 = map.totalMass();
   const double volume0 = map.totalCellVolume();
   Cutter cutter(map, CutSettings{mode});
-  for (const auto& s : steps)
-    cutter.cut(s);
+  // The surface hierarchy follows every step and must equal the boundary after each.
+  SurfaceBvh bvh;
+  bvh.build(map, map.body().restPositions);
+  for (const auto& s : steps) {
+    bvh.update(map, cutter.cut(s).boundaryCells, map.body().restPositions);
+    EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
+  }
   expectHealthy(map, mass0);
   EXPECT_NEAR(map.totalCellVolume(), volume0, 1e-9 * volume0);
   if (checkManifold) {
@@ -291,15 +303,21 @@ TEST(Cutter, PiecesFollowEveryStepAsAFreshReadingOfTheDarts) {
     EXPECT_EQ(cutter.countPieces(), 1u);
     const auto steps = pathSweep({{-1, -1.3, 3.5}, {2.1, 1.7, 3.5}, {4.2, 3.1, 3.5}, {9, 7.4, 3.5}},
                                  Eigen::Vector3d(0.4, -0.3, -5));
+    SurfaceBvh bvh;
+    bvh.build(map, map.body().restPositions);
     for (const auto& s : steps) {
       for (const auto& part : {std::vector<SweptTriangle>{s.front()}, std::vector<SweptTriangle>{s.back()}}) {
-        cutter.cut(part);
+        bvh.update(map, cutter.cut(part).boundaryCells, map.body().restPositions);
+        EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
         Cutter fresh(map, CutSettings{mode});
         EXPECT_EQ(cutter.pieceOfCells(), fresh.pieceOfCells());
       }
     }
     EXPECT_EQ(cutter.countPieces(), 2u);
-    cutter.excise([](const Eigen::Vector3d& c) { return c.z() > 2 && (c.x() < 1.5 || c.x() > 6.5); });
+    const CutChange excised =
+        cutter.excise([](const Eigen::Vector3d& c) { return c.z() > 2 && (c.x() < 1.5 || c.x() > 6.5); });
+    bvh.update(map, excised.boundaryCells, map.body().restPositions);
+    EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
     Cutter fresh(map, CutSettings{mode});
     EXPECT_EQ(cutter.pieceOfCells(), fresh.pieceOfCells());
     EXPECT_EQ(cutter.countPieces(), 2u);

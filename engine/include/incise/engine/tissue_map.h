@@ -52,6 +52,16 @@ struct SurfaceMesh {
   double enclosedVolume() const;                 ///< mm^3, by the divergence theorem
 };
 
+/// One boundary triangle by particle ids, with the cell behind it.
+struct BoundaryTriangle {
+  std::array<std::uint32_t, 3> particles{}; ///< counter-clockwise seen from outside
+  std::uint32_t cell = 0;                   ///< the cell whose face it is
+  std::uint8_t tag = 0;                     ///< FaceTag
+  bool operator==(const BoundaryTriangle& o) const {
+    return particles == o.particles && cell == o.cell && tag == o.tag;
+  }
+};
+
 /// Sizes of the map.
 struct MapCounts {
   std::size_t darts = 0, vertices = 0, edges = 0, faces = 0, cells = 0;
@@ -104,6 +114,9 @@ public:
   MapValidation validate() const;
   /// The boundary faces, triangulated.
   SurfaceMesh boundary() const;
+  /// The boundary triangles of some cells only (a removed cell has none), read from their
+  /// darts: the same triangles as boundary()'s for those cells, in the order of @p cells.
+  std::vector<BoundaryTriangle> boundaryTriangles(const std::vector<std::uint32_t>& cells) const;
   /// The flat arrays the solver needs. The map owns them and keeps them up to date in place
   /// through every edit (meshing, cuts, excisions), so a solver may hold this reference for
   /// the map's lifetime: particle and cell ids only grow, removed ones stay as empty rows.
