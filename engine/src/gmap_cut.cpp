@@ -282,7 +282,7 @@ struct Cutter::Impl {
     touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
     m.replaceCellRows(cells, rows);
     rowEdits.clear();
-    std::vector<std::uint32_t>& boundary = change.boundaryCells;
+    std::vector<std::uint32_t>& boundary = t.boundaryCells;
     boundary = stepLinkCells;
     for (const auto* list : {&cells, &change.changedCells, &change.newCells, &change.removedCells})
       boundary.insert(boundary.end(), list->begin(), list->end());

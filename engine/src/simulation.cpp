@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
@@ -12,6 +13,7 @@
 #include "incise/base/error.h"
 #include "incise/base/stopwatch.h"
 #include "incise/engine/clusters.h"
+#include "incise/engine/surface_bvh.h"
 #include "incise/engine/rest_mapping.h"
 
 namespace incise::engine {
@@ -36,6 +38,125 @@ struct Simulation::Impl {
     EdgePose rest;  ///< where it was mapped to
   };
   std::vector<LastEdge> lastEdges; ///< per instrument
+  /// The boundary's hierarchy, built at the first step with an obstacle and mended by every
+  /// topology change after that; none while no step had contact.
+  std::unique_ptr<SurfaceBvh> bvh;
+
+  /// What the contacts of one step work on, fixed before the physics runs.
+  struct ContactStep {
+    std::vector<Obstacle> obstacles;
+    std::vector<Eigen::Vector3d> xStart;   ///< positions at the step's start
+    std::vector<Aabb> reach;               ///< each box's swept bounds, grown by how far tissue can move
+    std::vector<std::uint32_t> candidates; ///< particles that can reach a box this step
+    std::vector<std::uint8_t> fixed;       ///< pinned particles
+    std::vector<Eigen::Vector3d> normals;  ///< outward normal of each candidate at the start
+  };
+
+  /// Finds the particles that can reach an obstacle this step: those of boundary triangles
+  /// within a box's swept bounds grown by the farthest a particle can go in a step (its
+  /// speed and gravity's pull over dt, and a cell).
+  ContactStep prepareContacts(const std::vector<Obstacle>& obstacles) {
+    ContactStep c;
+    c.obstacles = obstacles;
+    c.xStart = solver->positions();
+    if (!bvh) {
+      bvh = std::make_unique<SurfaceBvh>();
+      bvh->build(map, c.xStart);
+    } else {
+      bvh->refit(c.xStart);
+    }
+    const BodyDef& body = map.body();
+    const double dt = solver->options().dt;
+    double speed = 0;
+    for (const Eigen::Vector3d& v : solver->velocities())
+      speed = std::max(speed, v.norm());
+    const double grow = speed * dt + solver->options().gravity.norm() * dt * dt + cellSize;
+    for (const Obstacle& o : obstacles) {
+      Aabb b;
+      for (const ObstaclePose* pose : {&o.start, &o.end})
+        for (int corner = 0; corner < 8; ++corner) {
+          Eigen::Vector3d local;
+          for (int a = 0; a < 3; ++a)
+            local[a] = (corner >> a & 1 ? 1.0 : -1.0) * o.halfExtents[a];
+          b.add(pose->centre + pose->axes * local);
+        }
+      c.reach.push_back(b.inflated(grow));
+    }
+    // Only boundary particles touch an instrument; the tissue behind them answers
+    // elastically (a particle inside the tissue that reached a box would be put onto its
+    // face with the surface, flattening the cells between).
+    // Each boundary particle's outward normal: the area-weighted sum of its triangles'.
+    c.normals.assign(c.xStart.size(), Eigen::Vector3d::Zero());
+    std::vector<std::uint8_t> surface(c.xStart.size(), 0);
+    const std::vector<Eigen::Vector3d>& x = c.xStart;
+    for (const Aabb& b : c.reach)
+      bvh->query(b, x, [&](const TriangleRef&, const BoundaryTriangle& t) {
+        const Eigen::Vector3d n = (x[t.particles[1]] - x[t.particles[0]]).cross(x[t.particles[2]] - x[t.particles[0]]);
+        for (std::uint32_t p : t.particles) {
+          surface[p] = 1;
+          c.normals[p] += n;
+        }
+      });
+    for (std::uint32_t p = 0; p < x.size(); ++p)
+      if (surface[p] && body.masses[p] > 0.0) {
+        c.candidates.push_back(p);
+        c.normals[p].normalize();
+      }
+    c.fixed.assign(c.xStart.size(), 0);
+    for (std::uint32_t p : solver->pinnedParticles())
+      c.fixed[p] = 1;
+    return c;
+  }
+
+  /// The obstacles where they are at @p fraction of the step (centres linear, axes by the
+  /// shortest rotation), posed from the step's start.
+  static std::vector<Obstacle> posedAt(const std::vector<Obstacle>& obstacles, double fraction) {
+    std::vector<Obstacle> out = obstacles;
+    for (Obstacle& o : out) {
+      o.end.centre = o.start.centre + fraction * (o.end.centre - o.start.centre);
+      const Eigen::Quaterniond q0(o.start.axes), q1(o.end.axes);
+      o.end.axes = q0.slerp(fraction, q1).toRotationMatrix();
+    }
+    return out;
+  }
+
+  /// Pushes the tissue out of the obstacles after the physics (see contact.h): particles
+  /// along their paths from the step's start, then the edges and boundary triangles that
+  /// overlap a box. Velocities lose their approach here.
+  void collide(const ContactStep& c, StepResult& r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::vector<Eigen::Vector3d> x = solver->positions(), v = solver->velocities();
+    const BodyDef& body = map.body();
+    const double dt = solver->options().dt;
+    const ContactResult settled =
+        resolveContacts(x, v, c.xStart, body.masses, c.fixed, c.candidates, c.obstacles, dt, &c.normals);
+    r.contact.contacts = std::max(r.contact.contacts, settled.contacts);
+    r.contact.crossings = std::max(r.contact.crossings, settled.crossings);
+    r.contact.startedInside = std::max(r.contact.startedInside, settled.startedInside);
+    r.contact.maxPenetrationMm = std::max(r.contact.maxPenetrationMm, settled.maxPenetrationMm);
+    r.contact.impulse = settled.impulse;
+    bvh->refit(x);
+    std::vector<std::array<std::uint32_t, 3>> triangles;
+    for (const Aabb& b : c.reach)
+      bvh->query(b, x, [&](const TriangleRef&, const BoundaryTriangle& t) { triangles.push_back(t.particles); });
+    std::sort(triangles.begin(), triangles.end());
+    triangles.erase(std::unique(triangles.begin(), triangles.end()), triangles.end());
+    // Cell edges whose bounds meet a box's reach (an edge is shorter than a box is wide, so
+    // none spans a box without that).
+    std::vector<std::array<std::uint32_t, 2>> edges;
+    for (const auto& e : body.edges) {
+      if (e[0] == e[1])
+        continue;
+      Aabb eb{x[e[0]], x[e[0]]};
+      eb.add(x[e[1]]);
+      if (std::any_of(c.reach.begin(), c.reach.end(), [&](const Aabb& b) { return b.overlaps(eb); }))
+        edges.push_back(e);
+    }
+    resolveShapeContacts(x, v, c.xStart, body.masses, c.fixed, edges, triangles, c.obstacles, dt, r.contact);
+    solver->setState(x, v);
+    r.collided = true;
+    r.collisionMs += msSince(t0);
+  }
 
   /// Where the edge @p e (world) is in the tissue's rest coordinates: its tip is mapped back
   /// (RestMapper), and the edge turned by the inverse of the tissue's rotation there (the
@@ -116,6 +237,8 @@ struct Simulation::Impl {
     const auto t0 = std::chrono::steady_clock::now();
     if (solver)
       solver->applyTopologyChange(change);
+    if (bvh)
+      bvh->update(map, change.boundaryCells, solver ? solver->positions() : map.body().restPositions);
     if (!groupOf.empty()) {
       for (std::size_t k = 0; k < change.newParticleSources.size(); ++k) {
         const std::uint32_t g = groupOf[change.newParticleSources[k]];
@@ -178,16 +301,18 @@ void Simulation::setPins(std::vector<PinGroup> groups) {
   });
 }
 
-StepResult Simulation::step(double endTime, const std::vector<InstrumentMotion>& instruments) {
+StepResult Simulation::step(double endTime, const std::vector<InstrumentMotion>& instruments,
+                             const std::vector<Obstacle>& obstacles) {
   StepResult mapped;
   const std::vector<SweptTriangle> swept = impl_->sweptOf(instruments, mapped);
-  StepResult r = step(endTime, swept);
+  StepResult r = step(endTime, swept, obstacles);
   r.restShiftMm = mapped.restShiftMm;
   r.restUnsettled = mapped.restUnsettled;
   return r;
 }
 
-StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& swept) {
+StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& swept,
+                             const std::vector<Obstacle>& obstacles) {
   Impl& I = *impl_;
   StepResult r;
   // 1) cut
@@ -200,12 +325,39 @@ StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& sw
   // 3) physics
   if (I.solver) {
     const auto p0 = std::chrono::steady_clock::now();
+    // The contacts are projected inside the solver's iterations too, so the elastic answer
+    // takes them up within the step; collide() then settles positions and velocities.
+    std::optional<Impl::ContactStep> contact;
+    if (!obstacles.empty()) {
+      const auto k0 = std::chrono::steady_clock::now();
+      contact = I.prepareContacts(obstacles);
+      r.collisionMs = msSince(k0);
+      I.solver->setProjector([&I, &contact, &r](std::vector<Eigen::Vector3d>& x, double fraction,
+                                                std::vector<std::uint32_t>& held) {
+        const auto q0 = std::chrono::steady_clock::now();
+        std::vector<Eigen::Vector3d> scratch(x.size(), Eigen::Vector3d::Zero());
+        const Impl::ContactStep& c = *contact;
+        const ContactResult k = resolveContacts(x, scratch, c.xStart, I.map.body().masses, c.fixed, c.candidates,
+                                                Impl::posedAt(c.obstacles, fraction), I.solver->options().dt * fraction,
+                                                &c.normals);
+        r.contact.contacts = std::max(r.contact.contacts, k.contacts);
+        r.contact.crossings = std::max(r.contact.crossings, k.crossings);
+        r.contact.startedInside = std::max(r.contact.startedInside, k.startedInside);
+        r.contact.maxPenetrationMm = std::max(r.contact.maxPenetrationMm, k.maxPenetrationMm);
+        held = k.touched;
+        r.collisionMs += msSince(q0);
+      });
+    }
     try {
       I.solver->step();
     } catch (const UnstableError& e) {
       r.unstable = e.what();
     }
-    r.physicsMs = msSince(p0);
+    I.solver->setProjector({});
+    r.physicsMs = msSince(p0) - r.collisionMs;
+    // 4) collision
+    if (contact && r.unstable.empty())
+      I.collide(*contact, r);
   }
   I.time = endTime;
   return r;

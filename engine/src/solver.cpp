@@ -1356,16 +1356,43 @@ bool Solver::runSubsteps(int substeps, double h, std::string* outReason) {
     std::size_t inverted = 0;
     double first = 0.0, last = 0.0;
     prepareApply();
-    for (int it = 0; it < options_.iterations; ++it) {
-      fitClusters(); // local step: each cluster's goals at the current x
-      for (const auto& c : clusters_) inverted += c.inverted ? 1 : 0;
-      const auto [r0, r1] = solveGlobal(h);
-      if (it == 0) first = r0;
-      last = r1;
+    std::vector<std::uint32_t> held; // particles the projector holds for this substep
+    int rounds = 0;
+    auto iterate = [&] {
+      const std::size_t before = held.size();
+      for (int it = 0; it < options_.iterations; ++it) {
+        fitClusters(); // local step: each cluster's goals at the current x
+        for (const auto& c : clusters_) inverted += c.inverted ? 1 : 0;
+        const auto [r0, r1] = solveGlobal(h);
+        if (it == 0 && rounds == 0) first = r0;
+        last = r1;
+        if (projector_) {
+          std::vector<std::uint32_t> touched;
+          projector_(x_, frac, touched);
+          for (std::uint32_t p : touched)
+            if (!pinnedFlag_[p]) {
+              pinnedFlag_[p] = 1;
+              held.push_back(p);
+            }
+        }
+      }
+      ++rounds;
+      return held.size() > before;
+    };
+    // With contacts, the iterations run again from the guess once the contacts are known
+    // (held where they touched), so the rest of the body answers them from the first
+    // global step on (an active set; at most three rounds).
+    std::vector<Eigen::Vector3d> guess;
+    if (projector_) guess = x_;
+    while (iterate() && rounds < 3) {
+      for (std::size_t p = 0; p < np; ++p)
+        if (!pinnedFlag_[p]) x_[p] = guess[p];
     }
+    for (std::uint32_t p : held)
+      pinnedFlag_[p] = 0;
     counters_.residual = std::max(counters_.residual, first > 0.0 ? std::sqrt(last / first) : 0.0);
     counters_.invertedClusters += inverted;
-    counters_.clusterFits += clusters_.size() * static_cast<std::size_t>(options_.iterations);
+    counters_.clusterFits += clusters_.size() * static_cast<std::size_t>(options_.iterations * rounds);
     counters_.particleSubsteps += np;
     const double invH = 1.0 / h;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, np, 4096), [&](const auto& r) {

@@ -13,3 +13,4 @@ incise_add_test(NAME row_slots_test SOURCES row_slots_test.cpp LIBS incise_engin
 incise_add_test(NAME plausibility_test SOURCES plausibility_test.cpp LIBS incise_engine)
 incise_add_test(NAME rest_mapping_test SOURCES rest_mapping_test.cpp LIBS incise_engine)
 incise_add_test(NAME surface_bvh_test SOURCES surface_bvh_test.cpp LIBS incise_engine)
+incise_add_test(NAME contact_test SOURCES contact_test.cpp LIBS incise_engine)

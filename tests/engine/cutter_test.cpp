@@ -123,7 +123,7 @@ double cutWallAreaAfter(const Slab& slab, const std::vector<std::vector<SweptTri
   bvh.build(map, map.body().restPositions);
   for (const auto& s : steps) {
     const CutChange ch = cutter.cut(s);
-    bvh.update(map, ch.boundaryCells, map.body().restPositions);
+    bvh.update(map, ch.topology.boundaryCells, map.body().restPositions);
     EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
     if (frontCells)
       *frontCells += ch.frontCells;
@@ -148,7 +148,7 @@ CutOutcome cutSlab(const Slab& slab, const std::vector<std::vector<SweptTriangle
   SurfaceBvh bvh;
   bvh.build(map, map.body().restPositions);
   for (const auto& s : steps) {
-    bvh.update(map, cutter.cut(s).boundaryCells, map.body().restPositions);
+    bvh.update(map, cutter.cut(s).topology.boundaryCells, map.body().restPositions);
     EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
   }
   expectHealthy(map, mass0);
@@ -307,7 +307,7 @@ TEST(Cutter, PiecesFollowEveryStepAsAFreshReadingOfTheDarts) {
     bvh.build(map, map.body().restPositions);
     for (const auto& s : steps) {
       for (const auto& part : {std::vector<SweptTriangle>{s.front()}, std::vector<SweptTriangle>{s.back()}}) {
-        bvh.update(map, cutter.cut(part).boundaryCells, map.body().restPositions);
+        bvh.update(map, cutter.cut(part).topology.boundaryCells, map.body().restPositions);
         EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
         Cutter fresh(map, CutSettings{mode});
         EXPECT_EQ(cutter.pieceOfCells(), fresh.pieceOfCells());
@@ -316,7 +316,7 @@ TEST(Cutter, PiecesFollowEveryStepAsAFreshReadingOfTheDarts) {
     EXPECT_EQ(cutter.countPieces(), 2u);
     const CutChange excised =
         cutter.excise([](const Eigen::Vector3d& c) { return c.z() > 2 && (c.x() < 1.5 || c.x() > 6.5); });
-    bvh.update(map, excised.boundaryCells, map.body().restPositions);
+    bvh.update(map, excised.topology.boundaryCells, map.body().restPositions);
     EXPECT_EQ(incise::engine::testing::bvhMismatch(bvh, map, map.body().restPositions), "");
     Cutter fresh(map, CutSettings{mode});
     EXPECT_EQ(cutter.pieceOfCells(), fresh.pieceOfCells());

@@ -113,21 +113,21 @@ TEST(SurfaceBvh, FollowsCutsAndExcisionsAndCatchesAMissedCell) {
   for (int s = 0; s < 12; ++s) {
     const Eigen::Vector3d a(-1 + 0.83 * s, -1.2 + 0.71 * s, 3.6), b = a + Eigen::Vector3d(0.83, 0.71, 0);
     const CutChange ch = cutter.cut(quad(a, a + down, b + down, b));
-    const BvhUpdate u = bvh.update(map, ch.boundaryCells, map.body().restPositions);
+    const BvhUpdate u = bvh.update(map, ch.topology.boundaryCells, map.body().restPositions);
     EXPECT_EQ(bvhMismatch(bvh, map, map.body().restPositions), "") << "step " << s;
-    EXPECT_LE(u.cellsRead, ch.boundaryCells.size());
+    EXPECT_LE(u.cellsRead, ch.topology.boundaryCells.size());
   }
   EXPECT_EQ(cutter.countPieces(), 2u);
   const CutChange ex = cutter.excise([](const Eigen::Vector3d& c) { return c.x() < 2.5 && c.z() > 1; });
-  bvh.update(map, ex.boundaryCells, map.body().restPositions);
+  bvh.update(map, ex.topology.boundaryCells, map.body().restPositions);
   EXPECT_EQ(bvhMismatch(bvh, map, map.body().restPositions), "");
   // A change that is not handed on leaves the tree behind, and the check says so.
   const CutChange missed =
       cutter.cut(quad({5.5, -1, 3.5}, {5.5, -1, -1}, {5.5, 7, -1}, {5.5, 7, 3.5}));
-  ASSERT_FALSE(missed.boundaryCells.empty());
+  ASSERT_FALSE(missed.topology.boundaryCells.empty());
   bvh.update(map, {}, map.body().restPositions);
   EXPECT_NE(bvhMismatch(bvh, map, map.body().restPositions), "");
-  bvh.update(map, missed.boundaryCells, map.body().restPositions);
+  bvh.update(map, missed.topology.boundaryCells, map.body().restPositions);
   EXPECT_EQ(bvhMismatch(bvh, map, map.body().restPositions), "");
 }
 
@@ -140,7 +140,7 @@ TEST(SurfaceBvh, StaysShallowUnderManyInsertions) {
   for (int s = 0; s < 80; ++s) {
     const double y0 = 3.1, x0 = -1 + 0.525 * s, x1 = x0 + 0.525;
     const CutChange ch = cutter.cut(quad({x0, y0, 2.5}, {x0, y0, 1.3}, {x1, y0, 1.3}, {x1, y0, 2.5}));
-    bvh.update(map, ch.boundaryCells, map.body().restPositions);
+    bvh.update(map, ch.topology.boundaryCells, map.body().restPositions);
   }
   EXPECT_EQ(bvhMismatch(bvh, map, map.body().restPositions), "");
   const double leaves = double(bvh.leafCount());
@@ -153,7 +153,7 @@ TEST(SurfaceBvh, SelfCandidatesMatchBruteForce) {
   SurfaceBvh bvh;
   bvh.build(map, map.body().restPositions);
   const CutChange ch = cutter.cut(quad({4.3, -1, 3.5}, {4.3, -1, 1.2}, {4.3, 5, 1.2}, {4.3, 5, 3.5}));
-  bvh.update(map, ch.boundaryCells, map.body().restPositions);
+  bvh.update(map, ch.topology.boundaryCells, map.body().restPositions);
   for (unsigned seed : {0u, 1u}) {
     const std::vector<Eigen::Vector3d> x =
         seed == 0 ? map.body().restPositions : deformed(map.body().restPositions, seed);

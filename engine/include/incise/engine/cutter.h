@@ -54,9 +54,6 @@ struct CutChange {
   std::vector<std::uint32_t> newCells;         ///< cells appended (split off an existing one)
   std::vector<std::uint32_t> newCellSource;    ///< for each new cell, the cell it was split from
   std::vector<std::uint32_t> removedCells;     ///< cells deleted (excision)
-  /// Sorted cells whose boundary triangles may differ from before the step (faces
-  /// dissociated, particles split, cells new or removed): what a surface index re-reads.
-  std::vector<std::uint32_t> boundaryCells;
   std::size_t dissociatedFaces = 0;            ///< faces turned into pairs of cut walls
   std::size_t splitCells = 0;                  ///< cells split by the blade (split mode)
   std::size_t waitingCells = 0;                ///< cells entered but not yet crossed

@@ -10,8 +10,11 @@
 //   2. topology: the cutter's TopologyChange (remap tables: new particle <- source, new cell
 //                <- source, removed cells) goes to the solver, which rebuilds only the
 //                clusters and MLS rows that the change touched;
-//   3. physics:  one solver step of dt (skipped when the body is rigid).
-// Contact will sit between 2 and 3.
+//   3. physics:  one solver step of dt (skipped when the body is rigid);
+//   4. collision: only in steps that have obstacles (instruments that push): the tissue is
+//                pushed out of them by position projection (contact.h) over the boundary's
+//                hierarchy (SurfaceBvh), which is built at the first such step and mended by
+//                every topology change after it.
 #pragma once
 
 #include <array>
@@ -24,6 +27,7 @@
 
 #include <Eigen/Core>
 
+#include "incise/engine/contact.h"
 #include "incise/engine/cutter.h"
 #include "incise/engine/solver.h"
 #include "incise/engine/tissue_map.h"
@@ -71,6 +75,13 @@ struct StepResult {
   /// this step (mm), and the tips whose mapping did not settle.
   double restShiftMm = 0;
   std::size_t restUnsettled = 0;
+  bool collided = false;       ///< the collision stage ran (the step had obstacles and physics)
+  /// What it did: the most particles in contact, paths caught crossing a box and deepest
+  /// penetration over the projections of the step (inside the solver's iterations and after
+  /// them), the edges and triangles pushed off after them, and the velocity change the
+  /// final settling made (impulse; the iterations' share is in the solver's answer).
+  ContactResult contact;
+  double collisionMs = 0;      ///< time in it
 };
 
 class Simulation {
@@ -94,9 +105,13 @@ public:
   /// displacement, the edge turned back by the tissue's rotation there, so the quads follow
   /// the tissue's current place. A quad that sweeps no area in the world (a plunge along the
   /// edge) is left out.
-  StepResult step(double endTime, const std::vector<InstrumentMotion>& instruments);
+  /// @p obstacles (world mm, posed at the step's start and end) push the tissue after the
+  /// physics; none: no collision stage.
+  StepResult step(double endTime, const std::vector<InstrumentMotion>& instruments,
+                  const std::vector<Obstacle>& obstacles = {});
   /// The same step from swept triangles already built by the caller (rest coordinates, mm).
-  StepResult step(double endTime, const std::vector<SweptTriangle>& swept);
+  StepResult step(double endTime, const std::vector<SweptTriangle>& swept,
+                  const std::vector<Obstacle>& obstacles = {});
 
   /// Removes cells (excision) and hands the change to the solver (pins follow as in step).
   CutChange excise(const std::vector<std::uint32_t>& cells);

@@ -152,6 +152,16 @@ public:
   /// targets to fill (pre-filled with the current targets, same order as setPinned).
   using PinCallback = std::function<void(double endTime, std::vector<Eigen::Vector3d>& ioTargets)>;
   void setPinCallback(PinCallback callback);
+  /// A projection called after every global step of every substep with the positions and
+  /// the fraction of the step reached (0, 1]: it moves particles out of obstacles and names
+  /// them in @p held. Held particles keep their place, like pins, for the rest of the
+  /// substep's iterations (static friction); when a round of iterations found new ones, the
+  /// iterations start again from the substep's guess with them held (at most three rounds),
+  /// so the whole body answers the contacts from the first global step on. They are free
+  /// again at the next substep. Empty: none.
+  using Projector = std::function<void(std::vector<Eigen::Vector3d>& x, double fraction,
+                                       std::vector<std::uint32_t>& held)>;
+  void setProjector(Projector projector) { projector_ = std::move(projector); }
 
   /// Replaces the material of one tissue mid-run (validated like the body's). A prestrain
   /// change rebuilds the rest offsets of that tissue's clusters.
@@ -429,6 +439,7 @@ private:
   std::vector<std::uint32_t> pinned_;
   std::vector<Eigen::Vector3d> pinStart_, pinTarget_;
   PinCallback pinCallback_;
+  Projector projector_;
 
   StabilityCounters counters_;
   TopologyStats topoStats_;

@@ -43,6 +43,9 @@ struct TopologyChange {
   std::vector<std::uint32_t> touchedParticles;
   /// Faces turned into pairs of cut walls.
   std::size_t dissociatedFaces = 0;
+  /// Cells whose boundary triangles may differ from before (faces dissociated, particles
+  /// split, cells new or removed), sorted: what a surface hierarchy reads again.
+  std::vector<std::uint32_t> boundaryCells;
 
   /// True when the body's topology changed.
   bool changed() const {
