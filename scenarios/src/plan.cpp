@@ -1,5 +1,7 @@
 #include "incise/scenarios/plan.h"
 
+#include <algorithm>
+
 namespace incise::scenarios {
 
 const char* stageName(Stage s) {
@@ -42,7 +44,11 @@ StagePlan makePlan(const Scenario& sc) {
   add(Stage::Physics, physics, "no simulation.physics section: the tissue is rigid");
   add(Stage::Plasticity, physics && sc.hasPlasticity(),
       physics ? "no tissue has creep > 0" : "no physics");
-  add(Stage::Collision, false, "instrument-tissue contact is not simulated yet: the blade only cuts");
+  const bool contact = std::any_of(sc.instruments.begin(), sc.instruments.end(),
+                                   [](const Instrument& i) { return i.contact.has_value(); });
+  add(Stage::Collision, physics && contact,
+      !contact ? "no instrument has a contact section: instruments only cut"
+               : "no physics: rigid tissue is not pushed");
   add(Stage::Render, sc.hasRender(), "no render section: no GL context was created");
   add(Stage::Score, true, "");
   add(Stage::Report, true, "");

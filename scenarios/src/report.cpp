@@ -176,6 +176,15 @@ json toJson(const RunReport& r) {
     j["excision"] = {{"removed_cells", r.excision->removedCells},
                      {"removed_volume_mm3", r.excision->removedVolumeMm3},
                      {"removed_mass_g", r.excision->removedMassG}};
+  if (r.collision) {
+    const CollisionSection& k = *r.collision;
+    j["collision"] = {{"steps", k.steps},
+                      {"max_contacts", k.maxContacts},
+                      {"crossings_caught", k.crossings},
+                      {"max_penetration_mm", k.maxPenetrationMm},
+                      {"edge_pushes", k.edgePushes},
+                      {"triangle_pushes", k.trianglePushes}};
+  }
   if (r.boundary) {
     const BoundarySection& b = *r.boundary;
     j["boundary"] = {{"anatomical", b.anatomical},

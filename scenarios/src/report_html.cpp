@@ -309,6 +309,11 @@ std::string stateTables(const RunReport& r) {
                    " / " + fmt(b->rigidParticles) + " / " + fmt(b->boneGapParticles) + " / " +
                    fmt(b->supportParticles) + " particles");
     }
+    if (const auto& k = r.collision)
+      o << row("contact: most particles touching / crossings caught",
+               fmt(k->maxContacts) + " / " + fmt(k->crossings) + " over " + fmt(k->steps) + " steps")
+        << row("contact: deepest before resolved", fmt(k->maxPenetrationMm, 3, "mm"))
+        << row("contact: edges / triangles pushed off corners", fmt(k->edgePushes) + " / " + fmt(k->trianglePushes));
     for (const StabilitySection::Check& k : st->plausibility)
       o << row("peak " + k.name, fmt(k.value, 3, "") + " (limit " + fmt(k.limit, 3, "") + ", step " + fmt(k.step) + ")");
     if (st->stopped)

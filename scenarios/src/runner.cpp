@@ -464,6 +464,10 @@ std::vector<engine::InstrumentMotion> instrumentMotion(const Scenario& sc, doubl
   std::vector<engine::InstrumentMotion> out;
   for (const auto& ins : sc.instruments) {
     engine::InstrumentMotion m;
+    if (ins.type == "retractor") { // it only pushes: no edge sweeps anything
+      out.push_back(std::move(m));
+      continue;
+    }
     for (const EdgeQuad& q : ins.trajectory.sweep(ta, tb, maxStep)) {
       if (m.poses.empty())
         m.poses.push_back({q.corners[0], q.corners[1]});
@@ -472,6 +476,39 @@ std::vector<engine::InstrumentMotion> instrumentMotion(const Scenario& sc, doubl
     out.push_back(std::move(m));
   }
   return out;
+}
+
+/// The contact bodies of the instruments that have one, posed at @p ta and @p tb.
+std::vector<engine::Obstacle> instrumentObstacles(const Scenario& sc, double ta, double tb) {
+  std::vector<engine::Obstacle> out;
+  for (const auto& ins : sc.instruments) {
+    if (!ins.contact)
+      continue;
+    const ContactBody& b = *ins.contact;
+    engine::Obstacle o;
+    o.halfExtents = Eigen::Vector3d(0.5 * (b.hi.x() - b.lo.x()), 0.5 * (b.hi.y() - b.lo.y()), 0.5 * b.thicknessMm);
+    o.friction = b.friction;
+    const Eigen::Vector2d mid = 0.5 * (b.lo + b.hi);
+    for (auto [t, pose] : {std::pair<double, engine::ObstaclePose*>{ta, &o.start}, {tb, &o.end}}) {
+      const auto [ref, frame] = ins.trajectory.frameAt(t);
+      pose->centre = ref + mid.x() * frame.col(0) + mid.y() * frame.col(1);
+      pose->axes = frame;
+    }
+    out.push_back(o);
+  }
+  return out;
+}
+
+/// Adds one step's contacts to the report's collision section.
+void addContact(const engine::StepResult& r, RunReport& report) {
+  CollisionSection& k = report.collision ? *report.collision : report.collision.emplace();
+  ++k.steps;
+  k.maxContacts = std::max(k.maxContacts, r.contact.contacts);
+  k.crossings += r.contact.crossings;
+  k.maxPenetrationMm = std::max(k.maxPenetrationMm, r.contact.maxPenetrationMm);
+  k.edgePushes += r.contact.edgeContacts;
+  k.trianglePushes += r.contact.triangleContacts;
+  report.timing.stageMs["collision"] += r.collisionMs;
 }
 
 bool insideExcision(const ExciseDef& ex, const Eigen::Vector3d& down, const Eigen::Vector3d& c);
@@ -528,6 +565,7 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
     done.mark(Stage::Render);
   }
   const bool cutting = plan.runs(Stage::Cut), progress = showProgress(options);
+  const bool colliding = plan.runs(Stage::Collision);
   const double dt = sc.simulation.dt, h = report.volume.cellSizeMm;
   const int steps = sc.simulation.steps;
   TimingSection& timing = report.timing;
@@ -540,7 +578,10 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
     const auto s0 = Clock::now();
     const double ta = s * dt, tb = (s + 1) * dt;
     const engine::StepResult r =
-        sim.step(tb, cutting ? instrumentMotion(sc, ta, tb, 0.5 * h) : std::vector<engine::InstrumentMotion>{});
+        sim.step(tb, cutting ? instrumentMotion(sc, ta, tb, 0.5 * h) : std::vector<engine::InstrumentMotion>{},
+                 colliding ? instrumentObstacles(sc, ta, tb) : std::vector<engine::Obstacle>{});
+    if (r.collided)
+      addContact(r, report);
     cutMs += r.cutMs;
     physicsMs += r.topologyMs + r.physicsMs;
     report.cut.splitCells += r.cut.splitCells;
@@ -605,6 +646,8 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
     timing.stageMs["cut"] = cutMs;
     done.mark(Stage::Cut);
   }
+  if (report.collision)
+    done.mark(Stage::Collision);
   if (sim.solver()) {
     timing.stageMs["physics"] = physicsMs;
     done.mark(Stage::Physics);

@@ -740,13 +740,68 @@ bool readOrientation(Checker& c, const TreeNode& key, const std::string& p, Keyf
   return true;
 }
 
+/// Two blade-local points [[a, b], [a, b]] at @p path (@p shape names them in messages).
+std::optional<std::array<Eigen::Vector2d, 2>> readPointPair(Checker& c, const TreeNode& n, const std::string& path,
+                                                            const std::string& shape) {
+  if (!c.isList(n, path, shape + ", each [a, b] in blade-local mm"))
+    return std::nullopt;
+  if (n.items.size() != 2) {
+    c.error(n, path + ": expected " + shape + ", got " + std::to_string(n.items.size()) + " items");
+    return std::nullopt;
+  }
+  const auto first = c.numbers(n.items[0], at(path, 0), 2);
+  const auto second = c.numbers(n.items[1], at(path, 1), 2);
+  if (!first || !second)
+    return std::nullopt;
+  return std::array<Eigen::Vector2d, 2>{Eigen::Vector2d((*first)[0], (*first)[1]),
+                                        Eigen::Vector2d((*second)[0], (*second)[1])};
+}
+
+/// instruments[i].contact: {body: [[a, b], [a, b]], thickness_mm, friction}.
+std::optional<ContactBody> readContact(Checker& c, const TreeNode& n, const std::string& path) {
+  if (!c.isMap(n, path))
+    return std::nullopt;
+  c.checkKeys(n, path, {"body", "thickness_mm", "friction"});
+  ContactBody body;
+  bool ok = true;
+  const std::string bp = join(path, "body");
+  if (const TreeNode* b = c.required(n, "body", path, "give body: [[a_low, b_low], [a_high, b_high]] in blade-local mm")) {
+    if (const auto corners = readPointPair(c, *b, bp, "[[a_low, b_low], [a_high, b_high]]")) {
+      body.lo = (*corners)[0];
+      body.hi = (*corners)[1];
+      if (!(body.hi.x() > body.lo.x() && body.hi.y() > body.lo.y())) {
+        c.error(*b, bp + ": the high corner must be above the low one on both axes, got [" + fmt(body.lo.x()) + ", " +
+                        fmt(body.lo.y()) + "] and [" + fmt(body.hi.x()) + ", " + fmt(body.hi.y()) + "]");
+        ok = false;
+      }
+    } else {
+      ok = false;
+    }
+  } else {
+    ok = false;
+  }
+  if (const TreeNode* t = n.find("thickness_mm")) {
+    if (auto v = c.number(*t, join(path, "thickness_mm"), above(0)))
+      body.thicknessMm = *v;
+    else
+      ok = false;
+  }
+  if (const TreeNode* f = n.find("friction")) {
+    if (auto v = c.number(*f, join(path, "friction"), atLeast(0)))
+      body.friction = *v;
+    else
+      ok = false;
+  }
+  return ok ? std::optional<ContactBody>(body) : std::nullopt;
+}
+
 void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
   Checker& c = ctx.c;
   const std::string path = at("instruments", index);
   Instrument inst;
   if (!c.isMap(n, path))
     return;
-  c.checkKeys(n, path, {"name", "type", "blade", "trajectory"});
+  c.checkKeys(n, path, {"name", "type", "blade", "trajectory", "contact"});
   if (const TreeNode* name = n.find("name")) {
     if (auto s = c.string(*name, join(path, "name"))) {
       inst.name = *s;
@@ -761,8 +816,13 @@ void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
       c.error(n.find("name") ? *n.find("name") : n, join(path, "name") + " '" + inst.name + "' is already used by " +
                                                          at("instruments", j) + "; instrument names must be unique");
   if (const TreeNode* type = n.find("type"))
-    if (auto k = c.choice(*type, join(path, "type"), {"scalpel"}))
-      inst.type = "scalpel";
+    if (auto k = c.choice(*type, join(path, "type"), {"scalpel", "retractor"}))
+      inst.type = *k == 0 ? "scalpel" : "retractor";
+  if (const TreeNode* contact = n.find("contact"))
+    inst.contact = readContact(c, *contact, join(path, "contact"));
+  else if (inst.type == "retractor")
+    c.error(n, path + " is a retractor, which only pushes: give contact: {body: [[a_low, b_low], [a_high, b_high]], "
+                      "thickness_mm: 1}");
 
   BladeEdge edge = BladeEdge::fromLength(inst.bladeLengthMm);
   bool ok = true;
@@ -781,21 +841,12 @@ void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
         }
         if (const TreeNode* e = blade->find("edge")) {
           const std::string ep = join(bp, "edge");
-          if (c.isList(*e, ep, "[heel, tip], each [a, b] in blade-local mm") && e->items.size() != 2) {
-            c.error(*e, ep + ": expected [heel, tip], got " + std::to_string(e->items.size()) + " items");
-            ok = false;
-          } else if (e->kind == Kind::Sequence) {
-            const auto heel = c.numbers(e->items[0], at(ep, 0), 2);
-            const auto tip = c.numbers(e->items[1], at(ep, 1), 2);
-            if (heel && tip) {
-              edge.heel = Eigen::Vector2d((*heel)[0], (*heel)[1]);
-              edge.tip = Eigen::Vector2d((*tip)[0], (*tip)[1]);
-              inst.bladeLengthMm = edge.length();
-              if (!(edge.length() > 0)) {
-                c.error(*e, ep + " must have heel and tip apart (length > 0), got length 0");
-                ok = false;
-              }
-            } else {
+          if (const auto ends = readPointPair(c, *e, ep, "[heel, tip]")) {
+            edge.heel = (*ends)[0];
+            edge.tip = (*ends)[1];
+            inst.bladeLengthMm = edge.length();
+            if (!(edge.length() > 0)) {
+              c.error(*e, ep + " must have heel and tip apart (length > 0), got length 0");
               ok = false;
             }
           } else {

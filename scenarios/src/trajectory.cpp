@@ -157,9 +157,12 @@ Eigen::Quaterniond Trajectory::orientationAt(double t) const {
   return rotations_[k].slerp(s, rotations_[k + 1]).normalized();
 }
 
+std::pair<Eigen::Vector3d, Eigen::Matrix3d> Trajectory::frameAt(double t) const {
+  return {interpolateTrack(times_, tips_, mode_, t), orientationAt(t).toRotationMatrix()};
+}
+
 BladePose Trajectory::poseAt(double t) const {
-  const Eigen::Vector3d ref = interpolateTrack(times_, tips_, mode_, t);
-  const Eigen::Matrix3d frame = orientationAt(t).toRotationMatrix();
+  const auto [ref, frame] = frameAt(t);
   BladePose pose;
   pose.heel = ref + edge_.heel.x() * frame.col(0) + edge_.heel.y() * frame.col(1);
   pose.tip = ref + edge_.tip.x() * frame.col(0) + edge_.tip.y() * frame.col(1);

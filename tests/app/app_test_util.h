@@ -123,6 +123,7 @@ struct SlabCut {
   bool target = true;          ///< add the planned incision along the cut
   std::string mode = "split";  ///< cut.mode
   double bladeLength = 20;     ///< mm
+  std::string moreInstruments; ///< YAML list items appended after the scalpel
 
   std::string yaml() const {
     std::ostringstream y;
@@ -144,7 +145,8 @@ struct SlabCut {
       << "], direction: [0, 0, -1], normal: [0, 1, 0]}\n"
       << "        - {t: " << times[1] << ", tip: [" << x0 << ", " << planeY << ", " << tipZ << "]}\n"
       << "        - {t: " << times[2] << ", tip: [" << x1 << ", " << planeY << ", " << tipZ << "]}\n"
-      << "        - {t: " << times[3] << ", tip: [" << x1 << ", " << planeY << ", " << startZ << "]}\n";
+      << "        - {t: " << times[3] << ", tip: [" << x1 << ", " << planeY << ", " << startZ << "]}\n"
+      << moreInstruments;
     if (target)
       y << "target:\n  path: [[" << x0 << ", " << planeY << ", " << top << "], [" << x1 << ", "
         << planeY << ", " << top << "]]\n  depth_mm: " << plannedDepth << "\n  tolerance_mm: 1\n";

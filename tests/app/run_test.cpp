@@ -105,6 +105,37 @@ TEST(RunStages, PhysicsStageRunsWithAPhysicsSection) {
   EXPECT_EQ(report["stability"]["nan_count"], 0);
 }
 
+TEST(RunStages, CollisionStageRunsWithAContactBodyAndReportsItsContacts) {
+  // A retractor plate (8 x 6 mm, 1 mm thick, lying flat) pressed 1 mm into the slab's top
+  // beside the cut; the scalpel still cuts.
+  const fs::path dir = testDir();
+  SlabCut cut;
+  cut.physics = true;
+  cut.steps = 4;
+  cut.dt = 0.05;
+  cut.times = {0, 0.05, 0.15, 0.2};
+  cut.moreInstruments = "  - name: plate\n    type: retractor\n"
+                        "    contact: {body: [[-4, -3], [4, 3]], thickness_mm: 1}\n"
+                        "    trajectory:\n      keyframes:\n"
+                        "        - {t: 0, tip: [0, -5, 5.6], direction: [1, 0, 0], normal: [0, 0, 1]}\n"
+                        "        - {t: 0.2, tip: [0, -5, 3.5]}\n";
+  const auto report = runOk(dir, cut.write(dir / "s.yaml"), "out");
+  const auto* collision = stage(report, "collision");
+  ASSERT_NE(collision, nullptr);
+  EXPECT_TRUE((*collision)["ran"].get<bool>()) << *collision;
+  ASSERT_TRUE(report.contains("collision"));
+  EXPECT_EQ(report["collision"]["steps"], 4);
+  EXPECT_GT(report["collision"]["max_contacts"].get<int>(), 0);
+  EXPECT_TRUE(report["timing"]["stage_ms"].contains("collision"));
+  EXPECT_GT(report["cut"]["dissociated_faces"].get<int>(), 0); // the scalpel cut as before
+  // Without a contact body the stage is skipped, and says why.
+  cut.moreInstruments.clear();
+  const auto plain = runOk(dir, cut.write(dir / "p.yaml"), "plain");
+  EXPECT_FALSE((*stage(plain, "collision"))["ran"].get<bool>());
+  EXPECT_NE((*stage(plain, "collision"))["reason"].get<std::string>().find("contact"), std::string::npos);
+  EXPECT_FALSE(plain.contains("collision"));
+}
+
 TEST(RunWarnings, TrajectoryThatNeverTouchesTheTissueRunsAndSaysSo) {
   const fs::path dir = testDir();
   SlabCut cut;

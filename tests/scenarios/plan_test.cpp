@@ -59,3 +59,16 @@ TEST(StagePlan, CreepTurnsPlasticityOn) {
   EXPECT_TRUE(p.runs(Stage::Physics));
   EXPECT_TRUE(p.runs(Stage::Plasticity));
 }
+
+TEST(StagePlan, CollisionRunsOnlyWithAContactBodyAndPhysics) {
+  const StagePlan plain = makePlan(builtin({}));
+  const PlannedStage& none = find(plain, Stage::Collision);
+  EXPECT_FALSE(none.run);
+  EXPECT_NE(none.reason.find("no instrument has a contact section"), std::string::npos) << none.reason;
+  const std::string body = "instruments[0].contact.body=[[-20, 0], [0, 6]]";
+  EXPECT_TRUE(makePlan(builtin({body})).runs(Stage::Collision));
+  const StagePlan still = makePlan(builtin({body, "simulation.physics=~"}));
+  const PlannedStage& rigid = find(still, Stage::Collision);
+  EXPECT_FALSE(rigid.run);
+  EXPECT_NE(rigid.reason.find("rigid"), std::string::npos) << rigid.reason;
+}

@@ -586,3 +586,38 @@ TEST(Scenario, ManyUnknownKeysAreReportedQuicklyAndBriefly) {
   EXPECT_NE(errors[0].find("unknown_key_0 is not a known key"), std::string::npos);
   EXPECT_EQ(errors[20], "... and 99980 more problems like these");
 }
+
+TEST(Scenario, ContactBodiesAndRetractors) {
+  // A scalpel whose blade also pushes, and a retractor, which only pushes.
+  const std::string extra = R"(  - name: r
+    type: retractor
+    contact: {body: [[-10, -5], [0, 5]], thickness_mm: 1, friction: 0.2}
+    trajectory:
+      keyframes:
+        - {t: 0, tip: [0, 5, 30], direction: [0, 0, -1], normal: [0, 1, 0]}
+)";
+  const Scenario s = parse(withLine(19, extra + "target:"), {"instruments[0].contact.body=[[-20, 0], [0, 6]]"});
+  ASSERT_EQ(s.instruments.size(), 2u);
+  ASSERT_TRUE(s.instruments[0].contact.has_value());
+  EXPECT_EQ(s.instruments[0].type, "scalpel");
+  EXPECT_EQ(s.instruments[0].contact->hi, Eigen::Vector2d(0, 6));
+  EXPECT_DOUBLE_EQ(s.instruments[0].contact->thicknessMm, 0.5); // the default
+  EXPECT_EQ(s.instruments[1].type, "retractor");
+  EXPECT_DOUBLE_EQ(s.instruments[1].contact->friction, 0.2);
+  EXPECT_EQ(s.instruments[1].contact->lo, Eigen::Vector2d(-10, -5));
+  EXPECT_FALSE(parse(kBase).instruments[0].contact.has_value());
+  // Errors name the field and the fix.
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    type: retractor"))[0],
+            "pad.yaml:14:5: instruments[0] is a retractor, which only pushes: give contact: {body: [[a_low, b_low], "
+            "[a_high, b_high]], thickness_mm: 1}");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    contact: {body: [[0, 0], [-1, 2]]}"))[0],
+            "pad.yaml:15:21: instruments[0].contact.body: the high corner must be above the low one on both axes, "
+            "got [0, 0] and [-1, 2]");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    contact: {body: [[0, 0], [1, 2]], thickness_mm: 0}"))[0],
+            "pad.yaml:15:53: instruments[0].contact.thickness_mm must be > 0, got 0");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    contact: {body: [[0, 0]]}"))[0],
+            "pad.yaml:15:21: instruments[0].contact.body: expected [[a_low, b_low], [a_high, b_high]], got 1 items");
+  const auto misspelt = errorsOf(withLine(14, "  - name: s\n    contact: {body: [[0, 0], [1, 2]], friciton: 0.1}"));
+  ASSERT_FALSE(misspelt.empty());
+  EXPECT_NE(misspelt[0].find("did you mean friction?"), std::string::npos) << misspelt[0];
+}

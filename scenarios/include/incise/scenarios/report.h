@@ -123,6 +123,16 @@ struct TopologySection {
   double massRelativeChange() const { return massInitialG > 0 ? (massG - massInitialG) / massInitialG : 0.0; }
 };
 
+/// What contact between the instruments' bodies and the tissue did (the collision stage).
+struct CollisionSection {
+  std::size_t steps = 0;            ///< steps the stage ran in
+  std::size_t maxContacts = 0;      ///< most particles touching a box in one step
+  std::size_t crossings = 0;        ///< particle paths caught passing through a box, summed over steps
+  double maxPenetrationMm = 0;      ///< deepest a particle got into a box before it was resolved, mm
+  std::size_t edgePushes = 0;       ///< cell edges pushed off a box's corner or edge, summed
+  std::size_t trianglePushes = 0;   ///< boundary triangles pushed off a box's corner or edge, summed
+};
+
 struct StabilitySection {
   engine::StabilityCounters counters;
   std::size_t clusters = 0;       ///< clusters at the end
@@ -196,6 +206,7 @@ struct RunReport {
   std::optional<double> score;       ///< 0..100 with a target
   CutSection cut;
   std::optional<ExcisionSection> excision;
+  std::optional<CollisionSection> collision; ///< when the collision stage ran
   std::optional<BoundarySection> boundary;   ///< when physics ran
   std::vector<FreedPiece> freedPieces;       ///< pieces removed during the run
   std::optional<WoundSection> wound;         ///< with a target and a cut

@@ -111,9 +111,22 @@ struct SimulationDef {
 };
 
 /// A scripted instrument.
+/// The part of an instrument that pushes tissue: a box on the blade's plane. Its rectangle is
+/// given in blade-local mm (a along the blade's direction, b across it in the blade's plane,
+/// the same frame as blade.edge); it is thickness_mm thick along the blade's normal.
+struct ContactBody {
+  Eigen::Vector2d lo{-20.0, 0.0}; ///< blade-local mm, the rectangle's low corner
+  Eigen::Vector2d hi{0.0, 6.0};   ///< blade-local mm, its high corner (above lo on both axes)
+  double thicknessMm = 0.5;       ///< mm (> 0)
+  double friction = 0.3;          ///< Coulomb coefficient against tissue (>= 0)
+};
+
 struct Instrument {
   std::string name = "scalpel";  ///< unique
-  std::string type = "scalpel";  ///< only "scalpel" so far
+  /// "scalpel": the edge cuts (and the contact body, when given, pushes); "retractor": it
+  /// only pushes (contact is required, nothing is cut).
+  std::string type = "scalpel";
+  std::optional<ContactBody> contact; ///< none: the instrument passes through tissue it does not cut
   double bladeLengthMm = 20.0;   ///< mm, cutting-edge length (> 0)
   Trajectory trajectory;         ///< keyframes, interpolation and edge
   std::string recordedFile;      ///< a recorded trajectory's file as written ("" for keyframes)

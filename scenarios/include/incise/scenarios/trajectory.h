@@ -9,6 +9,7 @@
 #pragma once
 
 #include <array>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -102,6 +103,10 @@ public:
   /// The blade's pose at @p t (s); before the first keyframe the first pose, after the last the
   /// last.
   BladePose poseAt(double t) const;
+  /// The blade's frame at time t: the reference point (mm) and the axes as columns (the
+  /// blade's direction, across it in its plane, its normal), blade-local (a, b, c) mm being
+  /// ref + a col(0) + b col(1) + c col(2).
+  std::pair<Eigen::Vector3d, Eigen::Matrix3d> frameAt(double t) const;
 
   /// The swept surface of the cutting edge over [t0, t1] (s, t0 <= t1; clamped like poseAt).
   /// The interval is split at every keyframe inside it, then each piece into equal steps so
