@@ -221,15 +221,21 @@ void pushOff(const std::array<std::uint32_t, N>& ids, const Eigen::Vector3d& pus
              const std::vector<double>& masses, const std::vector<std::uint8_t>& fixed, double dt,
              std::vector<Eigen::Vector3d>& x, std::vector<Eigen::Vector3d>& v, Eigen::Vector3d& impulse) {
   const Eigen::Vector3d n = push.normalized();
-  // A hair beyond the face, so the next test finds them apart.
-  const Eigen::Vector3d move = push + 1e-9 * ob.halfExtents.maxCoeff() * n;
+  // Each corner goes just beyond the box's supporting plane across n (a hair further, so
+  // the next test finds them apart); corners already beyond it, as one lying on the face,
+  // stay, so a shape that wraps a box's edge is not ratcheted ahead of it step after step.
+  const Eigen::Vector3d& h = ob.halfExtents;
+  const double support = n.dot(ob.end.centre) + h.dot((ob.end.axes.transpose() * n).cwiseAbs()) + 1e-9 * h.maxCoeff();
   for (std::uint32_t p : ids) {
     if (masses[p] <= 0.0 || (p < fixed.size() && fixed[p]))
+      continue;
+    const double short_ = support - n.dot(x[p]);
+    if (short_ <= 0.0)
       continue;
     // The box's velocity at the particle's place in the box's frame.
     const Eigen::Vector3d local = ob.end.axes.transpose() * (x[p] - ob.end.centre);
     const Eigen::Vector3d vBox = (x[p] - (ob.start.centre + ob.start.axes * local)) / dt;
-    x[p] += move;
+    x[p] += short_ * n;
     const double vn = (v[p] - vBox).dot(n);
     if (vn < 0.0) {
       impulse -= masses[p] * vn * n;

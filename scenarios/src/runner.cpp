@@ -376,7 +376,8 @@ public:
     }
     std::vector<BladePose> blades;
     for (const auto& ins : sc_.instruments)
-      blades.push_back(ins.trajectory.poseAt(t));
+      if (ins.type != "retractor") // the frames draw blades; a retractor's plate is not drawn yet
+        blades.push_back(ins.trajectory.poseAt(t));
     const std::vector<Eigen::Vector3d>& x = sim_.positions();
     std::vector<float> pos(surface_.positions.size() * 3);
     for (std::size_t i = 0; i < surface_.positions.size(); ++i)

@@ -191,17 +191,33 @@ TEST(Contact, ATrianglePokedByABoxCornerIsPushedOff) {
   for (const auto& f : boxTriangles(box.end, box.halfExtents, 1e-6))
     for (int k = 0; k < 3; ++k)
       EXPECT_FALSE(segmentCrossesTriangle(f[k], f[(k + 1) % 3], x[0], x[1], x[2]));
-  // Moved along the normal of one of the box's faces, upwards (the side it came from), and
-  // no longer approaching along it.
-  const Eigen::Vector3d moved = x[0] - xs[0];
-  EXPECT_NEAR((x[1] - xs[1] - moved).norm(), 0.0, 1e-12); // a translation
+  // The corners that moved went along the normal of one face of the box, upwards (the side
+  // the triangle came from), onto the plane that supports the box across it, and no longer
+  // approach along it; the others were beyond it already and keep their velocity.
+  Eigen::Vector3d n = Eigen::Vector3d::Zero();
+  std::size_t moved = 0;
+  for (int k = 0; k < 3; ++k)
+    if ((x[k] - xs[k]).norm() > 0) {
+      n = (x[k] - xs[k]).normalized();
+      ++moved;
+    }
+  ASSERT_GT(moved, 0u);
   double along = 0;
   for (int a = 0; a < 3; ++a)
-    along = std::max(along, std::abs(moved.normalized().dot(tilt.col(a))));
+    along = std::max(along, std::abs(n.dot(tilt.col(a))));
   EXPECT_NEAR(along, 1.0, 1e-12);
-  EXPECT_GT(moved.z(), 0.0);
-  for (const auto& vk : v)
-    EXPECT_GE(vk.dot(moved.normalized()), -1e-9);
+  EXPECT_GT(n.z(), 0.0);
+  double support = 0;
+  for (int c = 0; c < 8; ++c)
+    support = std::max(support, n.dot(tilt * Eigen::Vector3d(c & 1 ? 1 : -1, c & 2 ? 1 : -1, c & 4 ? 1 : -1)));
+  for (int k = 0; k < 3; ++k) {
+    if ((x[k] - xs[k]).norm() > 0) {
+      EXPECT_NEAR((x[k] - xs[k]).normalized().dot(n), 1.0, 1e-12) << "corner " << k;
+      EXPECT_NEAR(n.dot(x[k]), support, 1e-6) << "corner " << k;
+      EXPECT_GE(v[k].dot(n), -1e-9) << "corner " << k;
+    }
+    EXPECT_GE(n.dot(x[k]), support - 1e-9) << "corner " << k;
+  }
 }
 
 namespace {
@@ -334,4 +350,80 @@ TEST(Contact, TissueDroppedOnATiltedPlateLiesOnItAndFrictionHoldsIt) {
   EXPECT_LT(std::abs(held[1] - held[0]), 0.02);
   const std::array<double, 2> loose = dropOnTiltedPlate(0.0, false);
   EXPECT_GT(loose[0], 20.0);
+}
+
+TEST(Contact, ARetractorDrawsAnIncisionOpenWithoutPassingIntoTheTissue) {
+  // A 32 x 22 x 8 mm slab of skin under 20 % tension along x and y (100 kPa), held on its
+  // sides and bottom. A 16 mm incision 4.2 mm deep along x at y = 11.3 gapes for half a
+  // second; a 6 x 6 mm plate, 1 mm thick, then goes 3 mm down into it and draws the +y lip
+  // 3 mm aside, and holds it.
+  const int nx = 32, ny = 22, nz = 8;
+  const std::array<int, 3> dims{nx + 1, ny + 1, nz + 1};
+  const std::vector<float> values(std::size_t(dims[0]) * dims[1] * dims[2], 1.0f);
+  LatticeFieldView field;
+  field.dims = dims;
+  field.values = values.data();
+  MeshOptions mesh;
+  Material skin;
+  skin.youngsModulus = 100e3;
+  skin.poissonRatio = 0.45;
+  skin.prestrain = Eigen::Vector3d(0.2, 0.2, 0);
+  mesh.materials = {skin};
+  SimulationOptions options = physics(1.0 / 60);
+  options.physics->clusters.radius = 3;
+  Simulation sim(TissueMap::fromLattice(field, mesh), options);
+  PinGroup held;
+  for (std::uint32_t p = 0; p < sim.map().body().particleCount(); ++p) {
+    const Eigen::Vector3d& q = sim.map().body().restPositions[p];
+    if (q.z() < 0.5 || q.x() < 0.5 || q.x() > nx - 0.5 || q.y() < 0.5 || q.y() > ny - 0.5)
+      held.particles.push_back(p);
+  }
+  sim.setPins({held});
+  const double yc = 11.3, top = nz;
+  int s = 0;
+  auto t = [&] { return (s + 1) / 60.0; };
+  for (; s < 16; ++s) { // the incision, 1 mm a step
+    InstrumentMotion blade;
+    blade.poses = {{{8.0 + s, yc, top + 1}, {8.0 + s, yc, top - 4.2}}, {{9.0 + s, yc, top + 1}, {9.0 + s, yc, top - 4.2}}};
+    ASSERT_TRUE(sim.step(t(), {blade}).unstable.empty());
+  }
+  for (; s < 46; ++s)
+    ASSERT_TRUE(sim.step(t(), std::vector<SweptTriangle>{}).unstable.empty());
+  // The lip beside the plate: particles between the cut and 2 mm into the +y side.
+  const BodyDef& body = sim.map().body();
+  auto lipY = [&] {
+    double y = 0;
+    int n = 0;
+    for (std::size_t p = 0; p < sim.positions().size(); ++p) {
+      const Eigen::Vector3d& r = body.restPositions[p];
+      if (std::abs(r.x() - 16.2) < 2 && r.y() > yc + 0.1 && r.y() < yc + 2 && r.z() > top - 3) {
+        y += sim.positions()[p].y();
+        ++n;
+      }
+    }
+    return y / n;
+  };
+  const double lipBefore = lipY();
+  Obstacle plate;
+  plate.halfExtents = {3, 0.5, 3};
+  Eigen::Vector3d c(16.2, yc, top + 5);
+  double worst = 0;
+  for (; s < 46 + 20 + 45 + 15; ++s) {
+    plate.start.centre = c;
+    if (s < 66)
+      c.z() = std::max(c.z() - 0.25, top);
+    else if (s < 111)
+      c.y() += 3.0 / 45;
+    plate.end.centre = c;
+    const StepResult r = sim.step(t(), std::vector<SweptTriangle>{}, {plate});
+    ASSERT_TRUE(r.unstable.empty()) << r.unstable;
+    EXPECT_EQ(interpenetrations(sim, plate.end, plate.halfExtents), 0u) << "step " << s;
+    for (std::size_t p = 0; p < sim.positions().size(); ++p)
+      worst = std::max(worst, (sim.positions()[p] - body.restPositions[p]).norm());
+  }
+  // The plate travelled 3 mm; it meets the lip only after the lip's own gape, and the lip
+  // compresses in front of it, so its first 2 mm move 1.8 mm on average. Nothing goes far
+  // beyond the plate's travel and the gape.
+  EXPECT_GT(lipY() - lipBefore, 1.5);
+  EXPECT_LT(worst, 6.0);
 }
