@@ -50,7 +50,16 @@ struct Simulation::Impl {
     std::vector<std::uint32_t> candidates; ///< particles that can reach a box this step
     std::vector<std::uint8_t> fixed;       ///< pinned particles
     std::vector<Eigen::Vector3d> normals;  ///< outward normal of each candidate at the start
+    std::vector<Eigen::Vector3d> scratch;  ///< velocities the in-iteration projections may write
   };
+
+  /// Keeps, in @p into, the larger of each count and of the penetration.
+  static void takePeaks(ContactResult& into, const ContactResult& k) {
+    into.contacts = std::max(into.contacts, k.contacts);
+    into.crossings = std::max(into.crossings, k.crossings);
+    into.startedInside = std::max(into.startedInside, k.startedInside);
+    into.maxPenetrationMm = std::max(into.maxPenetrationMm, k.maxPenetrationMm);
+  }
 
   /// Finds the particles that can reach an obstacle this step: those of boundary triangles
   /// within a box's swept bounds grown by the farthest a particle can go in a step (its
@@ -105,6 +114,7 @@ struct Simulation::Impl {
     c.fixed.assign(c.xStart.size(), 0);
     for (std::uint32_t p : solver->pinnedParticles())
       c.fixed[p] = 1;
+    c.scratch.assign(c.xStart.size(), Eigen::Vector3d::Zero());
     return c;
   }
 
@@ -130,10 +140,7 @@ struct Simulation::Impl {
     const double dt = solver->options().dt;
     const ContactResult settled =
         resolveContacts(x, v, c.xStart, body.masses, c.fixed, c.candidates, c.obstacles, dt, &c.normals);
-    r.contact.contacts = std::max(r.contact.contacts, settled.contacts);
-    r.contact.crossings = std::max(r.contact.crossings, settled.crossings);
-    r.contact.startedInside = std::max(r.contact.startedInside, settled.startedInside);
-    r.contact.maxPenetrationMm = std::max(r.contact.maxPenetrationMm, settled.maxPenetrationMm);
+    takePeaks(r.contact, settled);
     r.contact.impulse = settled.impulse;
     bvh->refit(x);
     std::vector<std::array<std::uint32_t, 3>> triangles;
@@ -335,15 +342,11 @@ StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& sw
       I.solver->setProjector([&I, &contact, &r](std::vector<Eigen::Vector3d>& x, double fraction,
                                                 std::vector<std::uint32_t>& held) {
         const auto q0 = std::chrono::steady_clock::now();
-        std::vector<Eigen::Vector3d> scratch(x.size(), Eigen::Vector3d::Zero());
-        const Impl::ContactStep& c = *contact;
-        const ContactResult k = resolveContacts(x, scratch, c.xStart, I.map.body().masses, c.fixed, c.candidates,
+        Impl::ContactStep& c = *contact;
+        const ContactResult k = resolveContacts(x, c.scratch, c.xStart, I.map.body().masses, c.fixed, c.candidates,
                                                 Impl::posedAt(c.obstacles, fraction), I.solver->options().dt * fraction,
                                                 &c.normals);
-        r.contact.contacts = std::max(r.contact.contacts, k.contacts);
-        r.contact.crossings = std::max(r.contact.crossings, k.crossings);
-        r.contact.startedInside = std::max(r.contact.startedInside, k.startedInside);
-        r.contact.maxPenetrationMm = std::max(r.contact.maxPenetrationMm, k.maxPenetrationMm);
+        Impl::takePeaks(r.contact, k);
         held = k.touched;
         r.collisionMs += msSince(q0);
       });

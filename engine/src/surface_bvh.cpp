@@ -139,6 +139,16 @@ std::size_t SurfaceBvh::refitUp(std::int32_t node) {
   return count;
 }
 
+void SurfaceBvh::replaceChild(std::int32_t parent, std::int32_t from, std::int32_t to) {
+  if (parent < 0) {
+    root_ = to;
+    return;
+  }
+  Node& p = nodes_[std::size_t(parent)];
+  (p.left == from ? p.left : p.right) = to;
+  refitUp(parent);
+}
+
 std::size_t SurfaceBvh::insertLeaf(std::int32_t leaf) {
   if (root_ < 0) {
     root_ = leaf;
@@ -174,13 +184,7 @@ std::size_t SurfaceBvh::insertLeaf(std::int32_t leaf) {
   p.box = unite(nodes_[std::size_t(at)].box, box);
   nodes_[std::size_t(at)].parent = parent;
   nodes_[std::size_t(leaf)].parent = parent;
-  if (oldParent < 0) {
-    root_ = parent;
-  } else {
-    Node& op = nodes_[std::size_t(oldParent)];
-    (op.left == at ? op.left : op.right) = parent;
-    refitUp(oldParent);
-  }
+  replaceChild(oldParent, at, parent);
   return depth + 1;
 }
 
@@ -195,13 +199,7 @@ void SurfaceBvh::removeLeaf(std::int32_t leaf) {
   const std::int32_t sibling = p.left == leaf ? p.right : p.left;
   const std::int32_t grand = p.parent;
   nodes_[std::size_t(sibling)].parent = grand;
-  if (grand < 0) {
-    root_ = sibling;
-  } else {
-    Node& g = nodes_[std::size_t(grand)];
-    (g.left == parent ? g.left : g.right) = sibling;
-    refitUp(grand);
-  }
+  replaceChild(grand, parent, sibling);
   freeNode(parent);
 }
 

@@ -376,7 +376,7 @@ public:
     }
     std::vector<BladePose> blades;
     for (const auto& ins : sc_.instruments)
-      if (ins.type != "retractor") // the frames draw blades; a retractor's plate is not drawn yet
+      if (ins.cuts()) // the frames draw blades; a retractor's plate is not drawn yet
         blades.push_back(ins.trajectory.poseAt(t));
     const std::vector<Eigen::Vector3d>& x = sim_.positions();
     std::vector<float> pos(surface_.positions.size() * 3);
@@ -465,7 +465,7 @@ std::vector<engine::InstrumentMotion> instrumentMotion(const Scenario& sc, doubl
   std::vector<engine::InstrumentMotion> out;
   for (const auto& ins : sc.instruments) {
     engine::InstrumentMotion m;
-    if (ins.type == "retractor") { // it only pushes: no edge sweeps anything
+    if (!ins.cuts()) { // it only pushes: no edge sweeps anything
       out.push_back(std::move(m));
       continue;
     }

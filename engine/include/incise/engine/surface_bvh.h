@@ -140,6 +140,9 @@ private:
   std::size_t insertLeaf(std::int32_t leaf);
   void removeLeaf(std::int32_t leaf);
   std::size_t refitUp(std::int32_t node);
+  /// Puts @p to in @p from's place under @p parent (the root when parent < 0), then refits
+  /// parent's ancestry.
+  void replaceChild(std::int32_t parent, std::int32_t from, std::int32_t to);
   void buildFromLeaves(std::vector<std::int32_t> leaves);
 
   std::vector<std::vector<BoundaryTriangle>> cellTriangles_; ///< per cell

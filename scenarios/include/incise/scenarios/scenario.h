@@ -127,6 +127,8 @@ struct Instrument {
   /// only pushes (contact is required, nothing is cut).
   std::string type = "scalpel";
   std::optional<ContactBody> contact; ///< none: the instrument passes through tissue it does not cut
+  /// Whether its edge cuts (a retractor's does not).
+  bool cuts() const { return type != "retractor"; }
   double bladeLengthMm = 20.0;   ///< mm, cutting-edge length (> 0)
   Trajectory trajectory;         ///< keyframes, interpolation and edge
   std::string recordedFile;      ///< a recorded trajectory's file as written ("" for keyframes)
