@@ -29,6 +29,7 @@ struct Simulation::Impl {
   std::unique_ptr<Solver> solver; // reads map.body(), which the map keeps up to date
   std::vector<PinGroup> groups;
   std::vector<std::uint32_t> groupOf; // per particle: its pin group, kNoGroup if free
+  std::vector<std::uint32_t> slotOf;  // per particle: its index in its group's particles
   double time = 0.0;
   bool followTissue = false;
   double cellSize = 1.0; // mm
@@ -165,6 +166,46 @@ struct Simulation::Impl {
     r.collisionMs += msSince(t0);
   }
 
+  /// The force each obstacle and each pin group applied over the step (StepResult::
+  /// obstacleForces): the momentum balance of the particles it holds, @p v0 the velocities
+  /// at the step's start.
+  void measureForces(const std::vector<Eigen::Vector3d>& v0, const ContactStep* c, StepResult& r) const {
+    const BodyDef& body = map.body();
+    const std::vector<Eigen::Vector3d>& x = solver->positions();
+    const std::vector<Eigen::Vector3d>& v = solver->velocities();
+    const double dt = solver->options().dt;
+    const Eigen::Vector3d g = solver->options().gravity;
+    const auto balance = [&](const std::vector<std::uint32_t>& ps) {
+      const std::vector<Eigen::Vector3d> elastic = solver->elasticForces(ps);
+      Eigen::Vector3d f = Eigen::Vector3d::Zero();
+      for (std::size_t i = 0; i < ps.size(); ++i) {
+        const std::uint32_t p = ps[i];
+        const Eigen::Vector3d dv = p < v0.size() ? Eigen::Vector3d(v[p] - v0[p]) : Eigen::Vector3d::Zero();
+        f += body.masses[p] * (dv / dt - g) - elastic[i];
+      }
+      return f;
+    };
+    if (c) {
+      // A box holds the candidates that lie on its surface after the projections.
+      const double touching = 0.01 * cellSize;
+      for (const Obstacle& o : c->obstacles) {
+        std::vector<std::uint32_t> held;
+        for (std::uint32_t p : c->candidates)
+          if (!c->fixed[p] && boxSignedDistance(x[p], o.end, o.halfExtents) <= touching)
+            held.push_back(p);
+        r.obstacleForces.push_back(balance(held));
+      }
+    }
+    // Only the groups an instrument holds: a face pinned over the whole body would cost a
+    // pass over its memberships every step.
+    std::vector<std::vector<std::uint32_t>> members(groups.size());
+    for (std::uint32_t p = 0; p < groupOf.size(); ++p)
+      if (groupOf[p] != kNoGroup && groups[groupOf[p]].frame)
+        members[groupOf[p]].push_back(p);
+    for (const auto& ps : members)
+      r.pinForces.push_back(balance(ps));
+  }
+
   /// Where the edge @p e (world) is in the tissue's rest coordinates: its tip is mapped back
   /// (RestMapper), and the edge turned by the inverse of the tissue's rotation there (the
   /// rotation of the deformation gradient), so a rigid motion of the tissue is undone exactly.
@@ -248,10 +289,17 @@ struct Simulation::Impl {
       bvh->update(map, change.boundaryCells, solver ? solver->positions() : map.body().restPositions);
     if (!groupOf.empty()) {
       for (std::size_t k = 0; k < change.newParticleSources.size(); ++k) {
-        const std::uint32_t g = groupOf[change.newParticleSources[k]];
+        const std::uint32_t source = change.newParticleSources[k];
+        const std::uint32_t g = groupOf[source];
         groupOf.push_back(g);
-        if (g != kNoGroup)
-          groups[g].particles.push_back(std::uint32_t(change.oldParticleCount + k));
+        slotOf.push_back(0);
+        if (g == kNoGroup)
+          continue;
+        PinGroup& group = groups[g];
+        if (group.frame)
+          group.anchors.push_back(group.anchors[slotOf[source]]);
+        slotOf.back() = std::uint32_t(group.particles.size());
+        group.particles.push_back(std::uint32_t(change.oldParticleCount + k));
       }
     }
     if (result)
@@ -266,18 +314,24 @@ Simulation::~Simulation() = default;
 void Simulation::setPins(std::vector<PinGroup> groups) {
   Impl& I = *impl_;
   const std::size_t np = I.map.body().particleCount();
-  std::vector<std::uint32_t> groupOf(np, kNoGroup);
+  std::vector<std::uint32_t> groupOf(np, kNoGroup), slotOf(np, 0);
   std::vector<std::uint32_t> pinned;
-  for (std::size_t g = 0; g < groups.size(); ++g)
-    for (std::uint32_t p : groups[g].particles) {
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (groups[g].frame && groups[g].anchors.size() != groups[g].particles.size())
+      throw InputError("pins: group " + std::to_string(g) + " has a frame, " + std::to_string(groups[g].particles.size()) +
+                       " particles and " + std::to_string(groups[g].anchors.size()) + " anchors; give one anchor each");
+    for (std::size_t i = 0; i < groups[g].particles.size(); ++i) {
+      const std::uint32_t p = groups[g].particles[i];
       if (p >= np)
         throw InputError("pins: group " + std::to_string(g) + " names particle " + std::to_string(p) +
                          " but the body has " + std::to_string(np));
       if (groupOf[p] == kNoGroup) {
         groupOf[p] = std::uint32_t(g);
+        slotOf[p] = std::uint32_t(i);
         pinned.push_back(p);
       }
     }
+  }
   if (pinned.size() == np)
     throw InputError("pins hold every particle; nothing could move. Pin only the borders");
   if (!I.solver)
@@ -287,6 +341,7 @@ void Simulation::setPins(std::vector<PinGroup> groups) {
   std::sort(pinned.begin(), pinned.end());
   I.groups = std::move(groups);
   I.groupOf = pinned.empty() ? std::vector<std::uint32_t>{} : std::move(groupOf);
+  I.slotOf = pinned.empty() ? std::vector<std::uint32_t>{} : std::move(slotOf);
   I.solver->setPinned(pinned);
   if (pinned.empty()) {
     I.solver->setPinCallback({});
@@ -302,8 +357,17 @@ void Simulation::setPins(std::vector<PinGroup> groups) {
     targets.resize(ps.size());
     for (std::size_t i = 0; i < ps.size(); ++i) {
       const std::uint32_t g = ps[i] < impl->groupOf.size() ? impl->groupOf[ps[i]] : kNoGroup;
-      const auto& offset = g != kNoGroup ? impl->groups[g].offset : std::function<Eigen::Vector3d(double)>{};
-      targets[i] = body.restPositions[ps[i]] + (offset ? offset(t) : Eigen::Vector3d::Zero());
+      if (g == kNoGroup) {
+        targets[i] = body.restPositions[ps[i]];
+        continue;
+      }
+      const PinGroup& group = impl->groups[g];
+      if (group.frame) {
+        const ObstaclePose pose = group.frame(t);
+        targets[i] = pose.centre + pose.axes * group.anchors[impl->slotOf[ps[i]]];
+      } else {
+        targets[i] = body.restPositions[ps[i]] + (group.offset ? group.offset(t) : Eigen::Vector3d::Zero());
+      }
     }
   });
 }
@@ -351,6 +415,10 @@ StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& sw
         r.collisionMs += msSince(q0);
       });
     }
+    std::vector<Eigen::Vector3d> v0;
+    const bool held = std::any_of(I.groups.begin(), I.groups.end(), [](const PinGroup& g) { return bool(g.frame); });
+    if (contact || held)
+      v0 = I.solver->velocities();
     try {
       I.solver->step();
     } catch (const UnstableError& e) {
@@ -361,6 +429,8 @@ StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& sw
     // 4) collision
     if (contact && r.unstable.empty())
       I.collide(*contact, r);
+    if (r.unstable.empty() && !v0.empty())
+      I.measureForces(v0, contact ? &*contact : nullptr, r);
   }
   I.time = endTime;
   return r;

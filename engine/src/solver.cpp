@@ -1567,11 +1567,14 @@ double Solver::elasticEnergy() const {
       [](double u, double w) { return u + w; });
 }
 
-std::vector<Eigen::Vector3d> Solver::pinForces() const {
-  std::vector<Eigen::Vector3d> out(pinned_.size(), Eigen::Vector3d::Zero());
+std::vector<Eigen::Vector3d> Solver::pinForces() const { return elasticForces(pinned_); }
+
+std::vector<Eigen::Vector3d> Solver::elasticForces(const std::vector<std::uint32_t>& particles) const {
+  std::vector<Eigen::Vector3d> out(particles.size(), Eigen::Vector3d::Zero());
   if (poses_.size() != clusters_.size()) return out;
-  for (std::size_t k = 0; k < pinned_.size(); ++k) {
-    const std::uint32_t p = pinned_[k];
+  for (std::size_t k = 0; k < particles.size(); ++k) {
+    const std::uint32_t p = particles[k];
+    if (p >= x_.size()) continue;
     for (std::uint32_t m = memRows_.begin(p); m < memRows_.end(p); ++m) {
       const Pose& c = poses_[memCluster_[m]];
       if (c.kAff == 0.0) continue;

@@ -15,6 +15,7 @@ const char* stageName(Stage s) {
   case Stage::Physics: return "physics";
   case Stage::Plasticity: return "plasticity";
   case Stage::Collision: return "collision";
+  case Stage::Grasp: return "grasp";
   case Stage::Render: return "render";
   case Stage::Score: return "score";
   case Stage::Report: return "report";
@@ -49,6 +50,10 @@ StagePlan makePlan(const Scenario& sc) {
   add(Stage::Collision, physics && contact,
       !contact ? "no instrument has a contact section: instruments only cut"
                : "no physics: rigid tissue is not pushed");
+  const bool forceps = std::any_of(sc.instruments.begin(), sc.instruments.end(),
+                                   [](const Instrument& i) { return i.grasp.has_value(); });
+  add(Stage::Grasp, physics && forceps,
+      !forceps ? "no forceps: nothing is grasped" : "no physics: rigid tissue cannot be lifted");
   add(Stage::Render, sc.hasRender(), "no render section: no GL context was created");
   add(Stage::Score, true, "");
   add(Stage::Report, true, "");

@@ -71,6 +71,32 @@ int runProgram(const std::vector<std::string>& args) {
 
 std::array<float, 3> f3(const Eigen::Vector3d& v) { return {float(v.x()), float(v.y()), float(v.z())}; }
 
+/// A box as 12 outward-facing triangles of colour @p colour (each face its own 4 corners, so
+/// the faces are shaded flat).
+render::OwnedMesh boxMesh(const InstrumentBox& b, std::uint8_t colour) {
+  render::OwnedMesh m;
+  for (int a = 0; a < 3; ++a)
+    for (double side : {-1.0, 1.0}) {
+      const int u = (a + 1) % 3, v = (a + 2) % 3;
+      const auto base = std::uint32_t(m.positions.size() / 3);
+      for (auto [su, sv] : {std::pair{-1.0, -1.0}, {1.0, -1.0}, {1.0, 1.0}, {-1.0, 1.0}}) {
+        Eigen::Vector3d local;
+        local[a] = side * b.halfExtents[a];
+        local[u] = su * b.halfExtents[u];
+        local[v] = sv * b.halfExtents[v];
+        for (float c : f3(b.centre + b.axes * local))
+          m.positions.push_back(c);
+      }
+      // (u, v, a) is right-handed: corners in this order face +a; reversed, -a.
+      const std::array<std::uint32_t, 6> quad = side > 0 ? std::array<std::uint32_t, 6>{0, 1, 2, 0, 2, 3}
+                                                         : std::array<std::uint32_t, 6>{0, 2, 1, 0, 3, 2};
+      for (std::uint32_t k : quad)
+        m.triangles.push_back(base + k);
+      m.triangleColorId.insert(m.triangleColorId.end(), 2, colour);
+    }
+  return m;
+}
+
 /// A colour for a tissue, by its name where it names a familiar one.
 std::array<float, 3> tissueColour(const std::string& name, std::size_t i) {
   auto has = [&](const char* s) { return name.find(s) != std::string::npos; };
@@ -195,8 +221,8 @@ public:
 
   bool wantsStrain() const override { return strain_; }
 
-  void frame(int index, double t, const std::vector<float>& positions,
-             const std::vector<BladePose>& blades, const std::vector<float>& strain) override {
+  void frame(int index, double t, const std::vector<float>& positions, const std::vector<BladePose>& blades,
+             const std::vector<InstrumentBox>& boxes, const std::vector<float>& strain) override {
     const auto t0 = Clock::now();
     render::MeshView mesh;
     mesh.positions = positions.data();
@@ -226,6 +252,8 @@ public:
           spine = -spine; // the spine is the side away from the tissue, roughly up
         placed.push_back(render::placeBlade(blade_, f3(b.heel), f3(b.tip), f3(spine)));
       }
+    for (const InstrumentBox& b : boxes)
+      placed.push_back(boxMesh(b, steelId_));
     for (const auto& p : placed)
       extra.push_back(p.view());
     const render::Camera cam = cameraAt(t);

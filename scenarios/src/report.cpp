@@ -185,6 +185,19 @@ json toJson(const RunReport& r) {
                       {"edge_pushes", k.edgePushes},
                       {"triangle_pushes", k.trianglePushes}};
   }
+  json forces = json::array();
+  for (const InstrumentForceSection& f : r.instrumentForces) {
+    json e = {{"name", f.name},       {"type", f.type},         {"peak_n", f.peakN},
+              {"peak_at_s", f.peakAtS}, {"mean_n", f.meanN}, {"time_s", f.timeS}, {"force_n", f.forceN}};
+    if (f.type == "forceps") {
+      e["grasped_particles"] = f.graspedParticles;
+      e["closed_at_s"] = f.closedAtS ? json(*f.closedAtS) : json();
+      e["opened_at_s"] = f.openedAtS ? json(*f.openedAtS) : json();
+    }
+    forces.push_back(std::move(e));
+  }
+  if (!r.instrumentForces.empty())
+    j["instrument_forces"] = forces;
   if (r.boundary) {
     const BoundarySection& b = *r.boundary;
     j["boundary"] = {{"anatomical", b.anatomical},

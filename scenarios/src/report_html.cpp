@@ -227,6 +227,18 @@ std::string plotSection(const RunReport& r) {
   if (r.wound)
     o << svgPlot("Wound gape at the skin along the incision", "arc length along the planned path (mm)",
                  "gape (mm)", {{"gape", "#b3261e", r.wound->arcMm, r.wound->gapeMm}}, false, 2 * tol);
+  if (!r.instrumentForces.empty()) {
+    static const char* const colours[] = {"#2563eb", "#b3261e", "#15803d", "#7c3aed", "#c2410c"};
+    std::vector<Series> series;
+    for (std::size_t i = 0; i < r.instrumentForces.size(); ++i) {
+      const InstrumentForceSection& f = r.instrumentForces[i];
+      std::vector<double> n;
+      for (const auto& v : f.forceN)
+        n.push_back(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]));
+      series.push_back({f.name, colours[i % 5], f.timeS, n});
+    }
+    o << svgPlot("Force each instrument applies to the tissue", "time (s)", "force (N)", series);
+  }
   o << svgPlot("Milliseconds per step", "step", "ms", {{"step time", "#334155", stepIdx, stepMs}});
   o << "</div></section>";
   return o.str();
@@ -314,6 +326,15 @@ std::string stateTables(const RunReport& r) {
                fmt(k->maxContacts) + " / " + fmt(k->crossings) + " over " + fmt(k->steps) + " steps")
         << row("contact: deepest before resolved", fmt(k->maxPenetrationMm, 3, "mm"))
         << row("contact: edges / triangles pushed off corners", fmt(k->edgePushes) + " / " + fmt(k->trianglePushes));
+    for (const InstrumentForceSection& f : r.instrumentForces) {
+      std::string held;
+      if (f.type == "forceps")
+        held = f.closedAtS ? ", grasped " + fmt(f.graspedParticles) + " particles at " + fmt(*f.closedAtS, 3, "s") +
+                                 (f.openedAtS ? ", released at " + fmt(*f.openedAtS, 3, "s") : std::string())
+                           : std::string(", never closed");
+      o << row("force of " + htmlEscape(f.name) + ": peak / mean",
+               fmt(f.peakN, 3, "N") + " at " + fmt(f.peakAtS, 3, "s") + " / " + fmt(f.meanN, 3, "N") + held);
+    }
     for (const StabilitySection::Check& k : st->plausibility)
       o << row("peak " + k.name, fmt(k.value, 3, "") + " (limit " + fmt(k.limit, 3, "") + ", step " + fmt(k.step) + ")");
     if (st->stopped)

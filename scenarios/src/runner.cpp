@@ -35,6 +35,7 @@
 #include "incise/volumes/volume.h"
 #include "boundary.h"
 #include "freed_pieces.h"
+#include "holding.h"
 #include "kinematics_run.h"
 #include "memory_check.h"
 #include "output_dir.h"
@@ -266,8 +267,11 @@ std::vector<engine::PinGroup> pinGroups(const Scenario& sc, const engine::BodyDe
   section.boneGapParticles = holds.boneGap.size();
   section.supportParticles = holds.support.size();
   for (std::vector<std::uint32_t>* held : {&holds.cropFaces, &holds.rigid, &holds.boneGap, &holds.support})
-    if (!held->empty())
-      groups.push_back({std::move(*held), {}});
+    if (!held->empty()) {
+      engine::PinGroup g;
+      g.particles = std::move(*held);
+      groups.push_back(std::move(g));
+    }
   if (std::all_of(taken.begin(), taken.end(), [](std::uint8_t t) { return t != 0; }))
     throw InputError(sc.sourceName + ": simulation.physics.pins and the anatomical boundary conditions hold "
                      "every particle; nothing could move. Pin only the borders, enlarge volume.margin_mm or "
@@ -375,9 +379,22 @@ public:
       renderer_.setTopology(surface_);
     }
     std::vector<BladePose> blades;
-    for (const auto& ins : sc_.instruments)
-      if (ins.cuts()) // the frames draw blades; a retractor's plate is not drawn yet
+    std::vector<InstrumentBox> boxes;
+    for (const auto& ins : sc_.instruments) {
+      if (ins.cuts())
         blades.push_back(ins.trajectory.poseAt(t));
+      if (const auto& b = ins.contact) {
+        const engine::ObstaclePose pose = instrumentBoxPose(ins, b->lo, b->hi, t);
+        boxes.push_back({pose.centre, pose.axes, {0.5 * (b->hi.x() - b->lo.x()), 0.5 * (b->hi.y() - b->lo.y()), 0.5 * b->thicknessMm}});
+      }
+      if (const auto& g = ins.grasp) { // the jaws: two thin plates either side of what they hold
+        const engine::ObstaclePose pose = instrumentBoxPose(ins, g->lo, g->hi, t);
+        const double plate = 0.3;
+        for (double side : {-1.0, 1.0})
+          boxes.push_back({pose.centre + side * (0.5 * g->depthMm + plate) * pose.axes.col(2), pose.axes,
+                           {0.5 * (g->hi.x() - g->lo.x()), 0.5 * (g->hi.y() - g->lo.y()), plate}});
+      }
+    }
     const std::vector<Eigen::Vector3d>& x = sim_.positions();
     std::vector<float> pos(surface_.positions.size() * 3);
     for (std::size_t i = 0; i < surface_.positions.size(); ++i)
@@ -396,7 +413,7 @@ public:
         plan.push_back(0.5 * (x[a.particles[0]] + x[a.particles[1]]) + a.offset);
       renderer_.setPlanLine(plan);
     }
-    renderer_.frame(index_, t, pos, blades, strain);
+    renderer_.frame(index_, t, pos, blades, boxes, strain);
     outcome.frameTimes.push_back({index_, t});
     ++index_;
     ms_ += msSince(r0);
@@ -489,12 +506,8 @@ std::vector<engine::Obstacle> instrumentObstacles(const Scenario& sc, double ta,
     engine::Obstacle o;
     o.halfExtents = Eigen::Vector3d(0.5 * (b.hi.x() - b.lo.x()), 0.5 * (b.hi.y() - b.lo.y()), 0.5 * b.thicknessMm);
     o.friction = b.friction;
-    const Eigen::Vector2d mid = 0.5 * (b.lo + b.hi);
-    for (auto [t, pose] : {std::pair<double, engine::ObstaclePose*>{ta, &o.start}, {tb, &o.end}}) {
-      const auto [ref, frame] = ins.trajectory.frameAt(t);
-      pose->centre = ref + mid.x() * frame.col(0) + mid.y() * frame.col(1);
-      pose->axes = frame;
-    }
+    o.start = instrumentBoxPose(ins, b.lo, b.hi, ta);
+    o.end = instrumentBoxPose(ins, b.lo, b.hi, tb);
     out.push_back(o);
   }
   return out;
@@ -575,14 +588,18 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   std::optional<engine::PlausibilityMonitor> monitor;
   if (sim.solver())
     monitor.emplace(*sim.solver());
+  Holding holding(sc);
   for (int s = 0; s < steps && out.unstable.empty() && !StopSignals::received(); ++s) {
     const auto s0 = Clock::now();
     const double ta = s * dt, tb = (s + 1) * dt;
+    holding.beforeStep(sim, ta, tb, report);
     const engine::StepResult r =
         sim.step(tb, cutting ? instrumentMotion(sc, ta, tb, 0.5 * h) : std::vector<engine::InstrumentMotion>{},
                  colliding ? instrumentObstacles(sc, ta, tb) : std::vector<engine::Obstacle>{});
     if (r.collided)
       addContact(r, report);
+    if (out.unstable.empty() && r.unstable.empty())
+      holding.afterStep(sim, r, tb);
     cutMs += r.cutMs;
     physicsMs += r.topologyMs + r.physicsMs;
     report.cut.splitCells += r.cut.splitCells;
@@ -649,6 +666,10 @@ LoopOutcome simulate(const Scenario& sc, const StagePlan& plan, engine::Simulati
   }
   if (report.collision)
     done.mark(Stage::Collision);
+  if (sim.solver())
+    report.instrumentForces = holding.sections();
+  if (plan.runs(Stage::Grasp))
+    done.mark(Stage::Grasp);
   if (sim.solver()) {
     timing.stageMs["physics"] = physicsMs;
     done.mark(Stage::Physics);

@@ -757,6 +757,21 @@ std::optional<std::array<Eigen::Vector2d, 2>> readPointPair(Checker& c, const Tr
                                         Eigen::Vector2d((*second)[0], (*second)[1])};
 }
 
+/// A blade-local rectangle [[a_lo, b_lo], [a_hi, b_hi]] at @p n, its high corner above the low
+/// one on both axes; false (with the error given) otherwise.
+bool readRectangle(Checker& c, const TreeNode& n, const std::string& path, Eigen::Vector2d& lo, Eigen::Vector2d& hi) {
+  const auto corners = readPointPair(c, n, path, "[[a_low, b_low], [a_high, b_high]]");
+  if (!corners)
+    return false;
+  lo = (*corners)[0];
+  hi = (*corners)[1];
+  if (hi.x() > lo.x() && hi.y() > lo.y())
+    return true;
+  c.error(n, path + ": the high corner must be above the low one on both axes, got [" + fmt(lo.x()) + ", " +
+                 fmt(lo.y()) + "] and [" + fmt(hi.x()) + ", " + fmt(hi.y()) + "]");
+  return false;
+}
+
 /// instruments[i].contact: {body: [[a, b], [a, b]], thickness_mm, friction}.
 std::optional<ContactBody> readContact(Checker& c, const TreeNode& n, const std::string& path) {
   if (!c.isMap(n, path))
@@ -764,22 +779,10 @@ std::optional<ContactBody> readContact(Checker& c, const TreeNode& n, const std:
   c.checkKeys(n, path, {"body", "thickness_mm", "friction"});
   ContactBody body;
   bool ok = true;
-  const std::string bp = join(path, "body");
-  if (const TreeNode* b = c.required(n, "body", path, "give body: [[a_low, b_low], [a_high, b_high]] in blade-local mm")) {
-    if (const auto corners = readPointPair(c, *b, bp, "[[a_low, b_low], [a_high, b_high]]")) {
-      body.lo = (*corners)[0];
-      body.hi = (*corners)[1];
-      if (!(body.hi.x() > body.lo.x() && body.hi.y() > body.lo.y())) {
-        c.error(*b, bp + ": the high corner must be above the low one on both axes, got [" + fmt(body.lo.x()) + ", " +
-                        fmt(body.lo.y()) + "] and [" + fmt(body.hi.x()) + ", " + fmt(body.hi.y()) + "]");
-        ok = false;
-      }
-    } else {
-      ok = false;
-    }
-  } else {
+  if (const TreeNode* b = c.required(n, "body", path, "give body: [[a_low, b_low], [a_high, b_high]] in blade-local mm"))
+    ok = readRectangle(c, *b, join(path, "body"), body.lo, body.hi);
+  else
     ok = false;
-  }
   if (const TreeNode* t = n.find("thickness_mm")) {
     if (auto v = c.number(*t, join(path, "thickness_mm"), above(0)))
       body.thicknessMm = *v;
@@ -795,13 +798,67 @@ std::optional<ContactBody> readContact(Checker& c, const TreeNode& n, const std:
   return ok ? std::optional<ContactBody>(body) : std::nullopt;
 }
 
+/// instruments[i].grasp: {jaws: [[a, b], [a, b]], depth_mm, close_s, open_s}.
+std::optional<GraspDef> readGrasp(Checker& c, const TreeNode& n, const std::string& path) {
+  if (!c.isMap(n, path))
+    return std::nullopt;
+  c.checkKeys(n, path, {"jaws", "depth_mm", "close_s", "open_s"});
+  GraspDef g;
+  bool ok = true;
+  if (const TreeNode* j = n.find("jaws"))
+    ok = readRectangle(c, *j, join(path, "jaws"), g.lo, g.hi);
+  if (const TreeNode* d = n.find("depth_mm")) {
+    if (auto v = c.number(*d, join(path, "depth_mm"), above(0))) g.depthMm = *v;
+    else ok = false;
+  }
+  if (const TreeNode* t = c.required(n, "close_s", path, "give close_s: the time in s at which the jaws close")) {
+    if (auto v = c.number(*t, join(path, "close_s"), atLeast(0))) g.closeS = *v;
+    else ok = false;
+  } else {
+    ok = false;
+  }
+  if (const TreeNode* t = n.find("open_s")) {
+    if (auto v = c.number(*t, join(path, "open_s"), atLeast(0))) {
+      g.openS = *v;
+      if (ok && !(*v > g.closeS)) {
+        c.error(*t, join(path, "open_s") + " (" + fmt(*v) + ") must be after close_s (" + fmt(g.closeS) + ")");
+        ok = false;
+      }
+    } else {
+      ok = false;
+    }
+  }
+  return ok ? std::optional<GraspDef>(g) : std::nullopt;
+}
+
+/// instruments[i].type, .contact and .grasp: what the instrument does to the tissue.
+void readHandling(Checker& c, const TreeNode& n, const std::string& path, Instrument& inst) {
+  if (const TreeNode* type = n.find("type"))
+    if (auto k = c.choice(*type, join(path, "type"), {"scalpel", "retractor", "forceps"}))
+      inst.type = std::array<const char*, 3>{"scalpel", "retractor", "forceps"}[*k];
+  if (const TreeNode* contact = n.find("contact"))
+    inst.contact = readContact(c, *contact, join(path, "contact"));
+  else if (inst.type == "retractor")
+    c.error(n, path + " is a retractor, which only pushes: give contact: {body: [[a_low, b_low], [a_high, b_high]], "
+                      "thickness_mm: 1}");
+  if (const TreeNode* grasp = n.find("grasp")) {
+    if (inst.type != "forceps")
+      c.error(*grasp, join(path, "grasp") + " is for forceps; set " + join(path, "type") + ": forceps or remove it");
+    else
+      inst.grasp = readGrasp(c, *grasp, join(path, "grasp"));
+  } else if (inst.type == "forceps") {
+    c.error(n, path + " is forceps, which grasp: give grasp: {jaws: [[a_low, b_low], [a_high, b_high]], "
+                      "depth_mm: 2, close_s: 1}");
+  }
+}
+
 void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
   Checker& c = ctx.c;
   const std::string path = at("instruments", index);
   Instrument inst;
   if (!c.isMap(n, path))
     return;
-  c.checkKeys(n, path, {"name", "type", "blade", "trajectory", "contact"});
+  c.checkKeys(n, path, {"name", "type", "blade", "trajectory", "contact", "grasp"});
   if (const TreeNode* name = n.find("name")) {
     if (auto s = c.string(*name, join(path, "name"))) {
       inst.name = *s;
@@ -815,14 +872,7 @@ void readInstrument(Context& ctx, const TreeNode& n, std::size_t index) {
     if (ctx.s.instruments[j].name == inst.name)
       c.error(n.find("name") ? *n.find("name") : n, join(path, "name") + " '" + inst.name + "' is already used by " +
                                                          at("instruments", j) + "; instrument names must be unique");
-  if (const TreeNode* type = n.find("type"))
-    if (auto k = c.choice(*type, join(path, "type"), {"scalpel", "retractor"}))
-      inst.type = *k == 0 ? "scalpel" : "retractor";
-  if (const TreeNode* contact = n.find("contact"))
-    inst.contact = readContact(c, *contact, join(path, "contact"));
-  else if (inst.type == "retractor")
-    c.error(n, path + " is a retractor, which only pushes: give contact: {body: [[a_low, b_low], [a_high, b_high]], "
-                      "thickness_mm: 1}");
+  readHandling(c, n, path, inst);
 
   BladeEdge edge = BladeEdge::fromLength(inst.bladeLengthMm);
   bool ok = true;

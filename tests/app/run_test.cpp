@@ -60,7 +60,7 @@ TEST(RunStages, EveryStageIsListedWithRanAndAReasonWhenSkipped) {
     }
   }
   for (const char* n : {"read", "crop", "classify", "mesh", "cut", "excise", "physics", "plasticity",
-                        "collision", "render", "score", "report"})
+                        "collision", "grasp", "render", "score", "report"})
     EXPECT_TRUE(names.count(n)) << "stage " << n << " missing from report.stages";
 
   const auto* render = stage(report, "render");
@@ -89,13 +89,23 @@ TEST(RunStages, EveryStageIsListedWithRanAndAReasonWhenSkipped) {
   EXPECT_TRUE(leftovers(dir).empty());
 }
 
-TEST(RunStages, PhysicsStageRunsWithAPhysicsSection) {
-  const fs::path dir = testDir();
+namespace {
+
+/// The slab cut with physics in four steps of @p dt: plunged after one, at its end after three.
+SlabCut shortPhysicsCut(double dt) {
   SlabCut cut;
   cut.physics = true;
   cut.steps = 4;
-  cut.dt = 0.05;
-  cut.times = {0, 0.05, 0.15, 0.2};
+  cut.dt = dt;
+  cut.times = {0, dt, 3 * dt, 4 * dt};
+  return cut;
+}
+
+} // namespace
+
+TEST(RunStages, PhysicsStageRunsWithAPhysicsSection) {
+  const fs::path dir = testDir();
+  SlabCut cut = shortPhysicsCut(0.05);
   const auto report = runOk(dir, cut.write(dir / "s.yaml"), "out");
   const auto* physics = stage(report, "physics");
   ASSERT_NE(physics, nullptr);
@@ -109,11 +119,7 @@ TEST(RunStages, CollisionStageRunsWithAContactBodyAndReportsItsContacts) {
   // A retractor plate (8 x 6 mm, 1 mm thick, lying flat) pressed 1 mm into the slab's top
   // beside the cut; the scalpel still cuts.
   const fs::path dir = testDir();
-  SlabCut cut;
-  cut.physics = true;
-  cut.steps = 4;
-  cut.dt = 0.05;
-  cut.times = {0, 0.05, 0.15, 0.2};
+  SlabCut cut = shortPhysicsCut(0.05);
   cut.moreInstruments = "  - name: plate\n    type: retractor\n"
                         "    contact: {body: [[-4, -3], [4, 3]], thickness_mm: 1}\n"
                         "    trajectory:\n      keyframes:\n"
@@ -134,6 +140,51 @@ TEST(RunStages, CollisionStageRunsWithAContactBodyAndReportsItsContacts) {
   EXPECT_FALSE((*stage(plain, "collision"))["ran"].get<bool>());
   EXPECT_NE((*stage(plain, "collision"))["reason"].get<std::string>().find("contact"), std::string::npos);
   EXPECT_FALSE(plain.contains("collision"));
+}
+
+TEST(RunStages, GraspStageRunsWithForcepsAndReportsTheirForce) {
+  // Forceps close at 0.1 s on the slab's top beside the cut (jaws 4 mm wide, 3 mm down, 4 mm
+  // apart), lift it 2 mm and let go at 0.35 s.
+  const fs::path dir = testDir();
+  SlabCut cut = shortPhysicsCut(0.1);
+  const auto forceps = [&](double z) {
+    return "  - name: f\n    type: forceps\n"
+           "    grasp: {jaws: [[-3, -2], [0, 2]], depth_mm: 4, close_s: 0.1, open_s: 0.35}\n"
+           "    trajectory:\n      keyframes:\n"
+           "        - {t: 0, tip: [0, -5, " + std::to_string(z) + "], direction: [0, 0, -1], normal: [0, 1, 0]}\n"
+           "        - {t: 0.1, tip: [0, -5, " + std::to_string(z) + "]}\n"
+           "        - {t: 0.3, tip: [0, -5, " + std::to_string(z + 2) + "]}\n";
+  };
+  cut.moreInstruments = forceps(2.6);
+  const auto report = runOk(dir, cut.write(dir / "s.yaml"), "out");
+  EXPECT_TRUE((*stage(report, "grasp"))["ran"].get<bool>());
+  EXPECT_FALSE((*stage(report, "collision"))["ran"].get<bool>()); // the forceps have no contact body
+  ASSERT_TRUE(report.contains("instrument_forces"));
+  ASSERT_EQ(report["instrument_forces"].size(), 1u);
+  const auto& f = report["instrument_forces"][0];
+  EXPECT_EQ(f["name"], "f");
+  EXPECT_EQ(f["type"], "forceps");
+  EXPECT_GT(f["grasped_particles"].get<int>(), 0);
+  EXPECT_NEAR(f["closed_at_s"].get<double>(), 0.2, 1e-9);
+  EXPECT_NEAR(f["opened_at_s"].get<double>(), 0.4, 1e-9);
+  ASSERT_EQ(f["time_s"].size(), 4u);
+  ASSERT_EQ(f["force_n"].size(), 4u);
+  EXPECT_EQ(f["force_n"][0][2].get<double>(), 0.0); // not yet closed
+  EXPECT_GT(f["force_n"][1][2].get<double>(), 0.0); // lifting
+  EXPECT_EQ(f["force_n"][3][2].get<double>(), 0.0); // let go
+  EXPECT_GT(f["peak_n"].get<double>(), 0.0);
+  EXPECT_GT(report["cut"]["dissociated_faces"].get<int>(), 0); // the scalpel cut as before
+  // Jaws that close in the air hold nothing, and the run says so.
+  cut.moreInstruments = forceps(30);
+  const auto air = runOk(dir, cut.write(dir / "a.yaml"), "air");
+  EXPECT_EQ(air["instrument_forces"][0]["grasped_particles"], 0);
+  EXPECT_NE(air.dump().find("f (forceps) closed at t = 0.2 s on no tissue"), std::string::npos);
+  // Without forceps the stage is skipped, and says why.
+  cut.moreInstruments.clear();
+  const auto plain = runOk(dir, cut.write(dir / "p.yaml"), "plain");
+  EXPECT_FALSE((*stage(plain, "grasp"))["ran"].get<bool>());
+  EXPECT_NE((*stage(plain, "grasp"))["reason"].get<std::string>().find("forceps"), std::string::npos);
+  EXPECT_FALSE(plain.contains("instrument_forces"));
 }
 
 TEST(RunWarnings, TrajectoryThatNeverTouchesTheTissueRunsAndSaysSo) {

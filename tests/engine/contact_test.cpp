@@ -427,3 +427,30 @@ TEST(Contact, ARetractorDrawsAnIncisionOpenWithoutPassingIntoTheTissue) {
   EXPECT_GT(lipY() - lipBefore, 1.5);
   EXPECT_LT(worst, 6.0);
 }
+
+TEST(Contact, APlateUnderRestingTissueCarriesItsWeight) {
+  // An 8 x 8 x 2 mm slab dropped 0.5 mm onto a level plate wider than it, nothing else
+  // holding it: once it rests (the last half second of 1.5 s), the plate's force is its weight.
+  const double dt = 1.0 / 60;
+  SimulationOptions o = physics(dt);
+  o.physics->substeps = 2;
+  Simulation sim(slab(8, 8, 2), o);
+  Obstacle plate;
+  plate.halfExtents = {10, 10, 1};
+  plate.start = plate.end = at({4, 4, -1.5});
+  const double weight = sim.map().totalMass() * 9810.0;
+  Eigen::Vector3d late = Eigen::Vector3d::Zero();
+  int counted = 0;
+  for (int s = 1; s <= 90; ++s) {
+    const StepResult r = sim.step(s * dt, std::vector<SweptTriangle>{}, {plate});
+    ASSERT_TRUE(r.unstable.empty()) << r.unstable;
+    ASSERT_EQ(r.obstacleForces.size(), 1u);
+    if (s > 60) {
+      late += r.obstacleForces[0];
+      ++counted;
+    }
+  }
+  late /= counted;
+  EXPECT_NEAR(late.z(), weight, 0.02 * weight);
+  EXPECT_LT(late.head<2>().norm(), 0.02 * weight);
+}

@@ -91,7 +91,10 @@ std::vector<SweptTriangle> cutMovedSlab(const Eigen::Matrix3d& a, const Eigen::V
   for (std::uint32_t p = 0; p < body.particleCount(); ++p)
     if (body.restPositions[p].z() < 0.5) {
       const Eigen::Vector3d shift = (a - Eigen::Matrix3d::Identity()) * body.restPositions[p] + b;
-      pins.push_back({{p}, [shift](double) { return shift; }});
+      PinGroup g;
+      g.particles = {p};
+      g.offset = [shift](double) { return shift; };
+      pins.push_back(std::move(g));
     }
   sim.setPins(std::move(pins));
   double t = 0;
@@ -253,4 +256,89 @@ TEST(Simulation, PinsOutOfRangeOrOnEveryParticleAreInputErrors) {
   PinGroup all;
   for (std::uint32_t p = 0; p < sim.map().particleCount(); ++p) all.particles.push_back(p);
   EXPECT_THROW(sim.setPins({all}), incise::InputError);
+}
+
+namespace {
+
+/// A grasp of the particles of @p sim within @p half of @p centre (world mm, at their current
+/// places), held in a frame that rises by @p lift mm over the first half second and stays.
+PinGroup graspAround(const Simulation& sim, const Eigen::Vector3d& centre, const Eigen::Vector3d& half, double lift) {
+  PinGroup g;
+  g.name = "grasp";
+  for (std::uint32_t p = 0; p < sim.positions().size(); ++p) {
+    const Eigen::Vector3d local = sim.positions()[p] - centre;
+    if ((local.cwiseAbs() - half).maxCoeff() <= 0.0) {
+      g.particles.push_back(p);
+      g.anchors.push_back(local);
+    }
+  }
+  g.frame = [centre, lift](double t) {
+    ObstaclePose pose;
+    pose.centre = centre + Eigen::Vector3d(0, 0, lift * std::min(1.0, 2.0 * t));
+    pose.axes = Eigen::AngleAxisd(0.2 * std::min(1.0, 2.0 * t), Eigen::Vector3d::UnitX()).toRotationMatrix();
+    return pose;
+  };
+  return g;
+}
+
+/// Where the pose of @p g at time @p t puts its particle number @p i.
+Eigen::Vector3d graspTarget(const PinGroup& g, std::size_t i, double t) {
+  const ObstaclePose pose = g.frame(t);
+  return pose.centre + pose.axes * g.anchors[i];
+}
+
+} // namespace
+
+TEST(Simulation, AGraspedPatchFollowsItsHolderWhoseForceCarriesTheWeight) {
+  // A free 10 x 10 x 2 mm slab, grasped at the middle of its top (a 4 x 4 mm patch, the top
+  // layer of particles), lifted 6 mm and tilted 0.2 rad over half a second, then held: it
+  // hangs from the grasp, whose force must carry its weight.
+  Simulation sim(slab(10, 10, 2), physics());
+  const PinGroup g = graspAround(sim, {5, 5, 2}, {2.01, 2.01, 0.01}, 6.0);
+  ASSERT_EQ(g.particles.size(), 25u);
+  sim.setPins({g});
+  const double dt = 1.0 / 60.0, weight = sim.map().totalMass() * 9810.0;
+  Eigen::Vector3d late = Eigen::Vector3d::Zero();
+  int counted = 0;
+  for (int s = 1; s <= 120; ++s) {
+    const StepResult r = sim.step(s * dt, std::vector<SweptTriangle>{});
+    ASSERT_TRUE(r.unstable.empty()) << r.unstable;
+    ASSERT_EQ(r.pinForces.size(), 1u);
+    if (s > 60) {
+      late += r.pinForces[0];
+      ++counted;
+    }
+  }
+  for (std::size_t i = 0; i < g.particles.size(); ++i)
+    EXPECT_NEAR((sim.positions()[g.particles[i]] - graspTarget(g, i, sim.time())).norm(), 0.0, 1e-9);
+  // Averaged over the last second (the hanging slab still swings a little), the grasp holds
+  // the weight up and pushes nothing sideways.
+  late /= counted;
+  EXPECT_NEAR(late.z(), weight, 0.02 * weight);
+  EXPECT_LT(late.head<2>().norm(), 0.03 * weight);
+}
+
+TEST(Simulation, ACutThroughAGraspKeepsTheSplitParticlesInTheJaws) {
+  Simulation sim(slab(8, 6, 4), physics());
+  PinGroup bottom = bottomFace(sim.map().body());
+  bottom.offset = {};
+  // The top layer around the blade's line x = 4.3, y 1 to 5.
+  const PinGroup g = graspAround(sim, {4.3, 3, 4}, {1.5, 2.01, 0.01}, 1.0);
+  sim.setPins({bottom, g});
+  const std::size_t held0 = sim.pins()[1].particles.size();
+  cutThrough(sim, 12);
+  const PinGroup& held = sim.pins()[1];
+  EXPECT_GT(held.particles.size(), held0); // the blade split grasped particles
+  ASSERT_EQ(held.anchors.size(), held.particles.size());
+  ASSERT_TRUE(sim.step(sim.time() + 1.0 / 60.0, std::vector<InstrumentMotion>{}).unstable.empty());
+  for (std::size_t i = 0; i < held.particles.size(); ++i) {
+    const std::uint32_t p = held.particles[i];
+    if (std::find(bottom.particles.begin(), bottom.particles.end(), p) != bottom.particles.end())
+      continue; // the first group that holds a particle owns it
+    EXPECT_NEAR((sim.positions()[p] - graspTarget(held, i, sim.time())).norm(), 0.0, 1e-9) << "particle " << p;
+  }
+  // A group with a frame needs one anchor per particle.
+  PinGroup bad = g;
+  bad.anchors.pop_back();
+  EXPECT_THROW(sim.setPins({bad}), incise::InputError);
 }

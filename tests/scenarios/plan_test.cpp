@@ -24,7 +24,7 @@ const PlannedStage& find(const StagePlan& p, Stage s) {
 
 TEST(StagePlan, EveryStageIsListedOnceInOrder) {
   const StagePlan p = makePlan(builtin({}));
-  ASSERT_EQ(p.stages.size(), 12u);
+  ASSERT_EQ(p.stages.size(), 13u);
   for (std::size_t i = 0; i < p.stages.size(); ++i)
     EXPECT_EQ(int(p.stages[i].stage), int(i));
   for (const PlannedStage& s : p.stages)

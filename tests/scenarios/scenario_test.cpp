@@ -621,3 +621,40 @@ TEST(Scenario, ContactBodiesAndRetractors) {
   ASSERT_FALSE(misspelt.empty());
   EXPECT_NE(misspelt[0].find("did you mean friction?"), std::string::npos) << misspelt[0];
 }
+
+TEST(Scenario, ForcepsGraspAndTheirErrors) {
+  const std::string extra = R"(  - name: f
+    type: forceps
+    grasp: {jaws: [[-3, -2], [0, 2]], depth_mm: 3, close_s: 0.5, open_s: 1.5}
+    trajectory:
+      keyframes:
+        - {t: 0, tip: [0, 5, 30], direction: [0, 0, -1], normal: [0, 1, 0]}
+)";
+  const Scenario s = parse(withLine(19, extra + "target:"));
+  ASSERT_EQ(s.instruments.size(), 2u);
+  const Instrument& f = s.instruments[1];
+  EXPECT_EQ(f.type, "forceps");
+  EXPECT_FALSE(f.cuts());
+  EXPECT_FALSE(f.contact.has_value());
+  ASSERT_TRUE(f.grasp.has_value());
+  EXPECT_EQ(f.grasp->lo, Eigen::Vector2d(-3, -2));
+  EXPECT_EQ(f.grasp->hi, Eigen::Vector2d(0, 2));
+  EXPECT_DOUBLE_EQ(f.grasp->depthMm, 3);
+  EXPECT_DOUBLE_EQ(f.grasp->closeS, 0.5);
+  EXPECT_DOUBLE_EQ(*f.grasp->openS, 1.5);
+  EXPECT_TRUE(s.instruments[0].cuts());
+  // Errors name the field and the fix.
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    type: forceps"))[0],
+            "pad.yaml:14:5: instruments[0] is forceps, which grasp: give grasp: {jaws: [[a_low, b_low], [a_high, "
+            "b_high]], depth_mm: 2, close_s: 1}");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    grasp: {close_s: 1}"))[0],
+            "pad.yaml:15:12: instruments[0].grasp is for forceps; set instruments[0].type: forceps or remove it");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    type: forceps\n    grasp: {close_s: 1, open_s: 1}"))[0],
+            "pad.yaml:16:33: instruments[0].grasp.open_s (1) must be after close_s (1)");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    type: forceps\n    grasp: {depth_mm: 2}"))[0],
+            "pad.yaml:16:12: instruments[0].grasp.close_s is missing; give close_s: the time in s at which the jaws "
+            "close");
+  EXPECT_EQ(errorsOf(withLine(14, "  - name: s\n    type: forceps\n    grasp: {close_s: 1, jaws: [[0, 0], [0, 1]]}"))[0],
+            "pad.yaml:16:31: instruments[0].grasp.jaws: the high corner must be above the low one on both axes, "
+            "got [0, 0] and [0, 1]");
+}

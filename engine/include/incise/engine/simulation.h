@@ -46,10 +46,16 @@ struct InstrumentMotion {
   std::vector<EdgePose> poses;
 };
 
-/// A group of particles held on a prescribed path: target(p, t) = rest(p) + offset(t).
+/// A group of particles held on a prescribed path: target(p, t) = rest(p) + offset(t), or,
+/// for a group that an instrument holds (a grasp), target_i(t) = centre(t) + axes(t) anchor_i:
+/// each particle keeps its place in the instrument's moving frame.
 struct PinGroup {
   std::vector<std::uint32_t> particles;                 ///< particle ids
   std::function<Eigen::Vector3d(double)> offset;        ///< mm at time t (s); empty: zero
+  /// The holder's frame at time t (s); when set, it and `anchors` give the targets.
+  std::function<ObstaclePose(double)> frame;
+  std::vector<Eigen::Vector3d> anchors;                 ///< per particle, mm in `frame`'s axes
+  std::string name;                                     ///< for reports; may be empty
 };
 
 /// How a simulation is set up.
@@ -82,6 +88,13 @@ struct StepResult {
   /// final settling made (impulse; the iterations' share is in the solver's answer).
   ContactResult contact;
   double collisionMs = 0;      ///< time in it
+  /// With physics: the force each obstacle (in the order given) and each pin group that an
+  /// instrument holds (pins() order; zero for groups without a frame, and empty when no
+  /// group has one) applied to the tissue over the step, g mm/s^2 (1e-6 N). For the
+  /// particles it holds (a box: the candidates left on its surface), the momentum balance
+  /// m (v - v_start) / dt - m g - (the tissue's elastic force on them).
+  std::vector<Eigen::Vector3d> obstacleForces;
+  std::vector<Eigen::Vector3d> pinForces;
 };
 
 class Simulation {
@@ -94,8 +107,10 @@ public:
   Simulation& operator=(const Simulation&) = delete;
 
   /// Holds particle groups on their paths (replaces earlier pins). Particles that a later cut
-  /// splits off a pinned one stay pinned, on the same group's path. No-op without physics.
-  /// @throws InputError when the groups hold every particle or name one out of range
+  /// splits off a pinned one stay pinned, on the same group's path (with its source's anchor
+  /// in a held group). A particle in two groups belongs to the first. No-op without physics.
+  /// @throws InputError when the groups hold every particle, name one out of range, or a
+  ///         group with a frame has not one anchor per particle
   void setPins(std::vector<PinGroup> groups);
 
   /// Advances by one step of the solver's dt, ending at time @p endTime (s): the instruments'

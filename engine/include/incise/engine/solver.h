@@ -219,6 +219,8 @@ public:
   /// the current positions, with the last fit's goals: g mm/s^2 (1e-6 N). The pins' reaction
   /// on the body is its negative; a pinned face's sum is what a load cell on it would read.
   std::vector<Eigen::Vector3d> pinForces() const;
+  /// The same for any particles (in the order given; zero for an id out of range).
+  std::vector<Eigen::Vector3d> elasticForces(const std::vector<std::uint32_t>& particles) const;
   const TopologyStats& lastTopologyStats() const { return topoStats_; }
   /// Warnings collected so far (pins that pin nothing, clusters dropped at construction...).
   const std::vector<std::string>& warnings() const { return warnings_; }

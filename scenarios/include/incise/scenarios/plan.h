@@ -11,7 +11,7 @@
 namespace incise::scenarios {
 
 enum class Stage {
-  Read, Crop, Classify, Mesh, Cut, Excise, Physics, Plasticity, Collision, Render, Score, Report
+  Read, Crop, Classify, Mesh, Cut, Excise, Physics, Plasticity, Collision, Grasp, Render, Score, Report
 };
 
 /// The name of a stage in the report ("read", "crop", ...).

@@ -133,6 +133,23 @@ struct CollisionSection {
   std::size_t trianglePushes = 0;   ///< boundary triangles pushed off a box's corner or edge, summed
 };
 
+/// What one instrument that touches the tissue (a contact body, forceps' jaws or both)
+/// applied to it: the force on the tissue at the end of every step of the physics, from the
+/// momentum balance of the particles it holds (m dv/dt - m g - the tissue's elastic force).
+struct InstrumentForceSection {
+  std::string name;                       ///< the instrument's
+  std::string type;                       ///< "scalpel", "retractor" or "forceps"
+  std::vector<double> timeS;              ///< s, the end of each step
+  std::vector<std::array<double, 3>> forceN; ///< N, world axes, on the tissue
+  double peakN = 0;                       ///< the largest magnitude, N
+  double peakAtS = 0;                     ///< when, s
+  double meanN = 0;                       ///< the mean magnitude over the steps, N
+  // Forceps:
+  std::size_t graspedParticles = 0;       ///< particles the jaws closed on
+  std::optional<double> closedAtS;        ///< s, the end of the step in which they closed
+  std::optional<double> openedAtS;        ///< s, the same for opening
+};
+
 struct StabilitySection {
   engine::StabilityCounters counters;
   std::size_t clusters = 0;       ///< clusters at the end
@@ -207,6 +224,7 @@ struct RunReport {
   CutSection cut;
   std::optional<ExcisionSection> excision;
   std::optional<CollisionSection> collision; ///< when the collision stage ran
+  std::vector<InstrumentForceSection> instrumentForces; ///< with physics: instruments with contact or grasp
   std::optional<BoundarySection> boundary;   ///< when physics ran
   std::vector<FreedPiece> freedPieces;       ///< pieces removed during the run
   std::optional<WoundSection> wound;         ///< with a target and a cut

@@ -121,14 +121,28 @@ struct ContactBody {
   double friction = 0.3;          ///< Coulomb coefficient against tissue (>= 0)
 };
 
+/// instruments[i].grasp (forceps): the jaws close at close_s on the tissue between them, a
+/// box in blade-local mm like a contact body ([a_lo, b_lo] to [a_hi, b_hi], depth_mm along
+/// the blade's normal), and hold it in the instrument's frame, so it moves with the
+/// trajectory, until open_s.
+struct GraspDef {
+  Eigen::Vector2d lo{-2.0, -2.0}; ///< blade-local mm
+  Eigen::Vector2d hi{2.0, 2.0};   ///< blade-local mm (above lo on both axes)
+  double depthMm = 2.0;           ///< mm, the jaws' opening (> 0)
+  double closeS = 0.0;            ///< s, when the jaws close (>= 0)
+  std::optional<double> openS;    ///< s, when they open (> close_s); none: they stay closed
+};
+
 struct Instrument {
   std::string name = "scalpel";  ///< unique
   /// "scalpel": the edge cuts (and the contact body, when given, pushes); "retractor": it
-  /// only pushes (contact is required, nothing is cut).
+  /// only pushes (contact is required, nothing is cut); "forceps": it grasps (grasp is
+  /// required; a contact body, when given, pushes), nothing is cut.
   std::string type = "scalpel";
   std::optional<ContactBody> contact; ///< none: the instrument passes through tissue it does not cut
-  /// Whether its edge cuts (a retractor's does not).
-  bool cuts() const { return type != "retractor"; }
+  std::optional<GraspDef> grasp;      ///< forceps only
+  /// Whether its edge cuts (only a scalpel's does).
+  bool cuts() const { return type == "scalpel"; }
   double bladeLengthMm = 20.0;   ///< mm, cutting-edge length (> 0)
   Trajectory trajectory;         ///< keyframes, interpolation and edge
   std::string recordedFile;      ///< a recorded trajectory's file as written ("" for keyframes)
