@@ -32,6 +32,7 @@ struct Simulation::Impl {
   std::vector<std::uint32_t> slotOf;  // per particle: its index in its group's particles
   double time = 0.0;
   bool followTissue = false;
+  bool selfCollision = false;
   double cellSize = 1.0; // mm
   std::unique_ptr<RestMapper> restMapper; // with followTissue and a solver
   struct LastEdge {
@@ -52,6 +53,9 @@ struct Simulation::Impl {
     std::vector<std::uint8_t> fixed;       ///< pinned particles
     std::vector<Eigen::Vector3d> normals;  ///< outward normal of each candidate at the start
     std::vector<Eigen::Vector3d> scratch;  ///< velocities the in-iteration projections may write
+    std::vector<WallContact> walls;        ///< vertex-triangle pairs of opposite cut walls within reach
+    std::size_t wallPairs = 0;             ///< the triangle pairs they came from
+    double wallDepth = 0;                  ///< how far behind a wall a vertex is still pushed back, mm
   };
 
   /// Keeps, in @p into, the larger of each count and of the penetration.
@@ -116,6 +120,14 @@ struct Simulation::Impl {
     for (std::uint32_t p : solver->pinnedParticles())
       c.fixed[p] = 1;
     c.scratch.assign(c.xStart.size(), Eigen::Vector3d::Zero());
+    if (selfCollision) {
+      c.wallDepth = cellSize;
+      // The walls' reach: as the obstacles' but with the fastest particle's travel capped
+      // at a cell (the pairs grow with the square of the reach, and the walls move little
+      // against each other).
+      const double reach = std::min(speed * dt, cellSize) + solver->options().gravity.norm() * dt * dt + 1.5 * cellSize;
+      c.walls = cutWallContacts(*bvh, c.xStart, reach, &c.wallPairs);
+    }
     return c;
   }
 
@@ -139,6 +151,8 @@ struct Simulation::Impl {
     std::vector<Eigen::Vector3d> x = solver->positions(), v = solver->velocities();
     const BodyDef& body = map.body();
     const double dt = solver->options().dt;
+    // The cut walls first: the rigid obstacles have the last word.
+    projectWallContacts(c.walls, x, body.masses, c.fixed, c.wallDepth, 64, r.selfContact);
     const ContactResult settled =
         resolveContacts(x, v, c.xStart, body.masses, c.fixed, c.candidates, c.obstacles, dt, &c.normals);
     takePeaks(r.contact, settled);
@@ -161,6 +175,8 @@ struct Simulation::Impl {
         edges.push_back(e);
     }
     resolveShapeContacts(x, v, c.xStart, body.masses, c.fixed, edges, triangles, c.obstacles, dt, r.contact);
+    settleWallContacts(c.walls, x, v, body.masses, c.fixed, c.wallDepth);
+    r.selfContact.pairs = c.wallPairs;
     solver->setState(x, v);
     r.collided = true;
     r.collisionMs += msSince(t0);
@@ -269,7 +285,8 @@ struct Simulation::Impl {
   }
 
   Impl(TissueMap m, const SimulationOptions& options)
-      : map(std::move(m)), cutter(map, options.cut), followTissue(options.cutWhereTissueIs) {
+      : map(std::move(m)), cutter(map, options.cut), followTissue(options.cutWhereTissueIs),
+        selfCollision(options.selfCollision) {
     if (options.physics)
       solver = std::make_unique<Solver>(map.body(), *options.physics);
     cellSize = characteristicCellSize(map.body());
@@ -407,11 +424,15 @@ StepResult Simulation::step(double endTime, const std::vector<SweptTriangle>& sw
                                                 std::vector<std::uint32_t>& held) {
         const auto q0 = std::chrono::steady_clock::now();
         Impl::ContactStep& c = *contact;
+        std::vector<std::uint32_t> walls;
+        if (!c.walls.empty()) // first, so that the rigid obstacles have the last word
+          projectWallContacts(c.walls, x, I.map.body().masses, c.fixed, c.wallDepth, 2, r.selfContact, &walls);
         const ContactResult k = resolveContacts(x, c.scratch, c.xStart, I.map.body().masses, c.fixed, c.candidates,
                                                 Impl::posedAt(c.obstacles, fraction), I.solver->options().dt * fraction,
                                                 &c.normals);
         Impl::takePeaks(r.contact, k);
         held = k.touched;
+        held.insert(held.end(), walls.begin(), walls.end());
         r.collisionMs += msSince(q0);
       });
     }

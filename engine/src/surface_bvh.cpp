@@ -268,7 +268,8 @@ void SurfaceBvh::refit(const std::vector<Eigen::Vector3d>& positions) {
 }
 
 std::vector<std::pair<TriangleRef, TriangleRef>> SurfaceBvh::selfCandidates(const std::vector<Eigen::Vector3d>& positions,
-                                                                            double marginMm) const {
+                                                                            double marginMm, const PairFilter& keep,
+                                                                            bool withShared) const {
   std::vector<std::pair<TriangleRef, TriangleRef>> out;
   if (root_ < 0)
     return out;
@@ -277,7 +278,8 @@ std::vector<std::pair<TriangleRef, TriangleRef>> SurfaceBvh::selfCandidates(cons
     for (std::uint32_t i = 0; i < ta.size(); ++i) {
       const Aabb bi = triangleBox(ta[i], positions).inflated(marginMm);
       for (std::uint32_t j = ca == cb ? i + 1 : 0; j < tb.size(); ++j)
-        if (!shareParticle(ta[i], tb[j]) && bi.overlaps(triangleBox(tb[j], positions))) {
+        if ((!keep || keep(ta[i], tb[j])) && (withShared || !shareParticle(ta[i], tb[j])) &&
+            bi.overlaps(triangleBox(tb[j], positions))) {
           TriangleRef a{ca, i}, b{cb, j};
           out.push_back(b < a ? std::make_pair(b, a) : std::make_pair(a, b));
         }

@@ -183,7 +183,9 @@ json toJson(const RunReport& r) {
                       {"crossings_caught", k.crossings},
                       {"max_penetration_mm", k.maxPenetrationMm},
                       {"edge_pushes", k.edgePushes},
-                      {"triangle_pushes", k.trianglePushes}};
+                      {"triangle_pushes", k.trianglePushes},
+                      {"wall_contacts", k.wallContacts},
+                      {"wall_max_penetration_mm", k.wallMaxPenetrationMm}};
   }
   json forces = json::array();
   for (const InstrumentForceSection& f : r.instrumentForces) {

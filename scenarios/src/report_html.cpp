@@ -325,7 +325,9 @@ std::string stateTables(const RunReport& r) {
       o << row("contact: most particles touching / crossings caught",
                fmt(k->maxContacts) + " / " + fmt(k->crossings) + " over " + fmt(k->steps) + " steps")
         << row("contact: deepest before resolved", fmt(k->maxPenetrationMm, 3, "mm"))
-        << row("contact: edges / triangles pushed off corners", fmt(k->edgePushes) + " / " + fmt(k->trianglePushes));
+        << row("contact: edges / triangles pushed off corners", fmt(k->edgePushes) + " / " + fmt(k->trianglePushes))
+        << row("cut walls kept apart: vertices pushed back / deepest",
+               fmt(k->wallContacts) + " / " + fmt(k->wallMaxPenetrationMm, 3, "mm"));
     for (const InstrumentForceSection& f : r.instrumentForces) {
       std::string held;
       if (f.type == "forceps")

@@ -298,6 +298,7 @@ engine::SimulationOptions simulationOptions(const Scenario& sc, const StagePlan&
     so.clusters.count = std::size_t(std::max(0, sc.simulation.physics->clusters));
     so.clusters.radius = sc.simulation.physics->clusterRadiusMm;
     o.physics = so;
+    o.selfCollision = sc.simulation.physics->wallContact;
   }
   return o;
 }
@@ -522,6 +523,8 @@ void addContact(const engine::StepResult& r, RunReport& report) {
   k.maxPenetrationMm = std::max(k.maxPenetrationMm, r.contact.maxPenetrationMm);
   k.edgePushes += r.contact.edgeContacts;
   k.trianglePushes += r.contact.triangleContacts;
+  k.wallContacts += r.selfContact.contacts;
+  k.wallMaxPenetrationMm = std::max(k.wallMaxPenetrationMm, r.selfContact.maxPenetrationMm);
   report.timing.stageMs["collision"] += r.collisionMs;
 }
 

@@ -583,7 +583,10 @@ void readPhysics(Context& ctx, const TreeNode& n) {
   if (!c.isMap(n, path))
     return;
   c.checkKeys(n, path, {"clusters", "cluster_radius_mm", "pins", "boundary", "support", "crop_hold_mm",
-                       "bone_gap_mm"});
+                       "bone_gap_mm", "wall_contact"});
+  if (const TreeNode* w = n.find("wall_contact"))
+    if (auto b = c.boolean(*w, join(path, "wall_contact")))
+      physics.wallContact = *b;
   c.num(n, "crop_hold_mm", path, physics.cropHoldMm, above(0));
   c.num(n, "bone_gap_mm", path, physics.boneGapMm, closed(0, 100));
   if (const TreeNode* b = n.find("boundary"))

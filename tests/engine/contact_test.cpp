@@ -1,6 +1,8 @@
 #include "incise/engine/contact.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <iostream>
 #include <random>
 
@@ -453,4 +455,128 @@ TEST(Contact, APlateUnderRestingTissueCarriesItsWeight) {
   late /= counted;
   EXPECT_NEAR(late.z(), weight, 0.02 * weight);
   EXPECT_LT(late.head<2>().norm(), 0.02 * weight);
+}
+
+namespace {
+
+/// Vertices of one wall of a cut behind the other wall by more than @p tolMm, by brute force
+/// over every pair of a wall vertex and a triangle of the other wall that lay at its place at
+/// rest (within 1 mm: the walls coincide there) and faces the vertex's own wall: behind the
+/// triangle's plane, its projection inside the triangle. @p deepest, when given, takes the
+/// largest distance behind, mm.
+std::size_t wallsPassedThrough(const Simulation& sim, double tolMm, double* deepest = nullptr) {
+  const SurfaceMesh s = sim.map().boundary();
+  const std::vector<Eigen::Vector3d>& x = sim.positions();
+  const std::vector<Eigen::Vector3d>& rest = sim.map().body().restPositions;
+  std::array<std::vector<std::uint32_t>, 2> vertices;
+  std::array<std::vector<std::array<std::uint32_t, 3>>, 2> triangles;
+  for (std::size_t t = 0; t < s.triangles.size(); ++t) {
+    const std::uint8_t tag = s.triangleTag[t];
+    if (!isCutWall(tag))
+      continue;
+    std::array<std::uint32_t, 3> tri{};
+    for (int k = 0; k < 3; ++k)
+      tri[std::size_t(k)] = s.vertexParticle[s.triangles[t][std::size_t(k)]];
+    triangles[tag - 1].push_back(tri);
+    vertices[tag - 1].insert(vertices[tag - 1].end(), tri.begin(), tri.end());
+  }
+  // Each wall vertex's normal: the area-weighted sum of its own wall triangles'.
+  std::vector<Eigen::Vector3d> normal(x.size(), Eigen::Vector3d::Zero());
+  for (int side = 0; side < 2; ++side)
+    for (const auto& t : triangles[side])
+      for (std::uint32_t p : t)
+        normal[p] += (x[t[1]] - x[t[0]]).cross(x[t[2]] - x[t[0]]);
+  std::size_t behind = 0;
+  for (int side = 0; side < 2; ++side) {
+    std::sort(vertices[side].begin(), vertices[side].end());
+    vertices[side].erase(std::unique(vertices[side].begin(), vertices[side].end()), vertices[side].end());
+    for (std::uint32_t p : vertices[side])
+      for (const auto& t : triangles[1 - side]) {
+        if (std::find(t.begin(), t.end(), p) != t.end() ||
+            ((rest[t[0]] + rest[t[1]] + rest[t[2]]) / 3.0 - rest[p]).norm() > 1.0)
+          continue;
+        const Eigen::Vector3d &a = x[t[0]], &b = x[t[1]], &c = x[t[2]];
+        Eigen::Vector3d n = (b - a).cross(c - a);
+        const double area2 = n.squaredNorm();
+        const double u = (b - x[p]).cross(c - x[p]).dot(n) / area2, w = (c - x[p]).cross(a - x[p]).dot(n) / area2;
+        const double d = n.normalized().dot(x[p] - a);
+        // Only a triangle that faces the vertex's own wall (a folded sliver's plane says
+        // nothing about which side of the other wall the vertex is on).
+        const bool facing = n.normalized().dot(normal[p].normalized()) < -0.5;
+        if (facing && u >= 0 && w >= 0 && u + w <= 1 && d < -tolMm) {
+          if (deepest)
+            *deepest = std::max(*deepest, -d);
+          ++behind;
+          break;
+        }
+      }
+  }
+  return behind;
+}
+
+/// A 20 x 10 x 6 mm slab held at its ends, cut 4.4 mm deep at y = 5.3 from x = 5 to 15 (a
+/// wound whose floor lies between lattice planes), then pressed shut by two plates that push its sides 2 mm in each over half a
+/// second and hold. Returns the wall vertices behind the other wall at the end, and in
+/// @p maxPassed the most at any step, in @p deepest the deepest, mm.
+std::size_t pressWoundShut(bool selfCollision, std::size_t& maxPassed, double& deepest, std::size_t& contacts) {
+  const double dt = 1.0 / 60;
+  SimulationOptions o = physics(dt);
+  o.selfCollision = selfCollision;
+  Simulation sim(slab(20, 10, 6), o);
+  PinGroup ends;
+  for (std::uint32_t p = 0; p < sim.map().body().particleCount(); ++p) {
+    const double px = sim.map().body().restPositions[p].x();
+    if (px < 0.5 || px > 19.5)
+      ends.particles.push_back(p);
+  }
+  sim.setPins({ends});
+  Obstacle left, right;
+  left.halfExtents = right.halfExtents = {3, 0.5, 4};
+  left.start = left.end = at({10, -0.51, 3});
+  right.start = right.end = at({10, 10.51, 3});
+  // The plates stand against the sides while the blade cuts (the scene has contact from the
+  // first step, as a run with a contact body does).
+  int s = 0;
+  for (; s < 10; ++s) {
+    InstrumentMotion blade;
+    blade.poses = {{{5.0 + s, 5.3, 7}, {5.0 + s, 5.3, 1.6}}, {{6.0 + s, 5.3, 7}, {6.0 + s, 5.3, 1.6}}};
+    EXPECT_TRUE(sim.step((s + 1) * dt, {blade}, {left, right}).unstable.empty());
+  }
+  maxPassed = contacts = 0;
+  deepest = 0;
+  for (int k = 0; k < 60; ++k, ++s) {
+    const double in0 = 2.0 * std::min(1.0, k / 30.0), in1 = 2.0 * std::min(1.0, (k + 1) / 30.0);
+    left.start = at({10, -0.51 + in0, 3});
+    left.end = at({10, -0.51 + in1, 3});
+    right.start = at({10, 10.51 - in0, 3});
+    right.end = at({10, 10.51 - in1, 3});
+    const StepResult r = sim.step((s + 1) * dt, std::vector<SweptTriangle>{}, {left, right});
+    EXPECT_TRUE(r.unstable.empty()) << r.unstable;
+    contacts += r.selfContact.contacts;
+    maxPassed = std::max(maxPassed, wallsPassedThrough(sim, 0.01, &deepest));
+  }
+  return wallsPassedThrough(sim, 0.01);
+}
+
+} // namespace
+
+TEST(Contact, AWoundPressedShutKeepsItsWallsApart) {
+  std::size_t looseMax = 0, keptMax = 0, contacts = 0;
+  double looseDeepest = 0, keptDeepest = 0;
+  const std::size_t loose = pressWoundShut(false, looseMax, looseDeepest, contacts);
+  // Without self-contact the walls pass into each other by millimetres.
+  EXPECT_GT(loose, 20u);
+  EXPECT_GT(looseDeepest, 1.5);
+  EXPECT_EQ(contacts, 0u);
+  const std::size_t kept = pressWoundShut(true, keptMax, keptDeepest, contacts);
+  EXPECT_GT(contacts, 0u);
+  // With it: none at the end; at any step a twentieth of the most that pass without it at
+  // most (a few vertices where the projection inside the solver's iterations has not yet
+  // caught up), none deeper than a third of a cell.
+  EXPECT_EQ(kept, 0u);
+  EXPECT_LE(20 * keptMax, looseMax);
+  EXPECT_LT(keptDeepest, 0.35);
+  std::printf("wound pressed shut: wall vertices behind the other wall (> 0.01 mm) at the end %zu, most at a step %zu, "
+              "deepest %.3f mm; without self-contact %zu, %zu, %.3f mm\n",
+              kept, keptMax, keptDeepest, loose, looseMax, looseDeepest);
 }

@@ -14,7 +14,8 @@
 //   4. collision: only in steps that have obstacles (instruments that push): the tissue is
 //                pushed out of them by position projection (contact.h) over the boundary's
 //                hierarchy (SurfaceBvh), which is built at the first such step and mended by
-//                every topology change after it.
+//                every topology change after it; then the walls of the cuts are kept from
+//                passing into each other (self_contact.h).
 #pragma once
 
 #include <array>
@@ -29,6 +30,7 @@
 
 #include "incise/engine/contact.h"
 #include "incise/engine/cutter.h"
+#include "incise/engine/self_contact.h"
 #include "incise/engine/solver.h"
 #include "incise/engine/tissue_map.h"
 
@@ -67,6 +69,10 @@ struct SimulationOptions {
   /// Off: they cut in rest coordinates as given (the tissue as it was at rest). No effect
   /// on rigid tissue, whose current and rest positions are the same.
   bool cutWhereTissueIs = false;
+  /// In steps with the collision stage, keep the two walls of every cut from passing into
+  /// each other (self_contact.h). Off by default: on a long open wound it costs more than the
+  /// rest of the collision stage (the pairs of opposite wall triangles within reach).
+  bool selfCollision = false;
 };
 
 /// What one step did.
@@ -87,6 +93,7 @@ struct StepResult {
   /// them), the edges and triangles pushed off after them, and the velocity change the
   /// final settling made (impulse; the iterations' share is in the solver's answer).
   ContactResult contact;
+  SelfContactResult selfContact; ///< what keeping the cut walls apart did (collision steps)
   double collisionMs = 0;      ///< time in it
   /// With physics: the force each obstacle (in the order given) and each pin group that an
   /// instrument holds (pins() order; zero for groups without a frame, and empty when no

@@ -11,6 +11,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <string>
 #include <utility>
@@ -110,8 +111,14 @@ public:
 
   /// Pairs of triangles with no particle in common whose boxes, grown by @p marginMm, overlap:
   /// the candidates of self-collision, each pair once (lower ref first), sorted.
+  /// With @p keep, only the pairs it accepts (tested before the boxes, so a narrow filter
+  /// such as "opposite cut walls" keeps the work and the list small), and with
+  /// @p withShared also pairs that share particles (for vertex-triangle tests, whose vertex
+  /// may lie on a triangle that touches the other one).
+  using PairFilter = std::function<bool(const BoundaryTriangle&, const BoundaryTriangle&)>;
   std::vector<std::pair<TriangleRef, TriangleRef>> selfCandidates(const std::vector<Eigen::Vector3d>& positions,
-                                                                  double marginMm) const;
+                                                                  double marginMm, const PairFilter& keep = {},
+                                                                  bool withShared = false) const;
 
   /// Every triangle, by cell then k.
   std::vector<BoundaryTriangle> triangles() const;

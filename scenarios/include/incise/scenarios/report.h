@@ -131,6 +131,8 @@ struct CollisionSection {
   double maxPenetrationMm = 0;      ///< deepest a particle got into a box before it was resolved, mm
   std::size_t edgePushes = 0;       ///< cell edges pushed off a box's corner or edge, summed
   std::size_t trianglePushes = 0;   ///< boundary triangles pushed off a box's corner or edge, summed
+  std::size_t wallContacts = 0;     ///< cut-wall vertices found behind the other wall and pushed back, summed over steps
+  double wallMaxPenetrationMm = 0;  ///< the deepest of them before it was pushed back, mm
 };
 
 /// What one instrument that touches the tissue (a contact body, forceps' jaws or both)

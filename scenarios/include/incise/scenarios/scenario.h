@@ -87,6 +87,9 @@ struct PhysicsDef {
   /// wider than this (mm) are held, as the bone that fills such a gap holds them (a skull that
   /// every tissue's range leaves out, as the dark bone of a T1 MRI). 0: off.
   double boneGapMm = 0.0;
+  /// In a scene with contact, keep the two walls of every cut from passing into each other
+  /// (a wound pressed shut). Off by default for its cost on long open wounds.
+  bool wallContact = false;
   /// A support plane (table, headrest): particles within half a cell of it or behind it (the
   /// side opposite `normal`) are held. Unset: none.
   struct Support {
