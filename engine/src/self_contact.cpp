@@ -13,6 +13,23 @@ namespace incise::engine {
 
 namespace {
 
+/// Where point @p p is against triangle @p tri: its outward unit normal, the signed distance
+/// along it and the barycentric coordinates of the projection. False for a degenerate one.
+bool project(const Eigen::Vector3d& p, const std::array<std::uint32_t, 3>& tri, const std::vector<Eigen::Vector3d>& x,
+             Eigen::Vector3d& n, double& d, Eigen::Vector3d& bary) {
+  const Eigen::Vector3d &a = x[tri[0]], &b = x[tri[1]], &q = x[tri[2]];
+  n = (b - a).cross(q - a);
+  const double area2 = n.squaredNorm();
+  if (!(area2 > 0.0))
+    return false;
+  const double u = (b - p).cross(q - p).dot(n) / area2;
+  const double w = (q - p).cross(a - p).dot(n) / area2;
+  bary = {u, w, 1.0 - u - w};
+  n /= std::sqrt(area2);
+  d = n.dot(p - a);
+  return true;
+}
+
 /// Where vertex @p c.p is against its triangle: the outward unit normal, the signed distance
 /// along it and the barycentric coordinates of its projection. False for a degenerate
 /// triangle or a projection outside it, the triangle grown by a tenth on each side: a vertex
@@ -20,17 +37,8 @@ namespace {
 /// is still held.
 bool locate(const WallContact& c, const std::vector<Eigen::Vector3d>& x, Eigen::Vector3d& n, double& d,
             Eigen::Vector3d& bary) {
-  const Eigen::Vector3d &a = x[c.tri[0]], &b = x[c.tri[1]], &q = x[c.tri[2]];
-  n = (b - a).cross(q - a);
-  const double area2 = n.squaredNorm();
-  if (!(area2 > 0.0))
+  if (!project(x[c.p], c.tri, x, n, d, bary))
     return false;
-  const Eigen::Vector3d p = x[c.p];
-  const double u = (b - p).cross(q - p).dot(n) / area2;
-  const double w = (q - p).cross(a - p).dot(n) / area2;
-  bary = {u, w, 1.0 - u - w};
-  n /= std::sqrt(area2);
-  d = n.dot(p - a);
   const double slack = -0.1;
   if (bary.minCoeff() < slack)
     return false;
@@ -88,14 +96,9 @@ std::vector<WallContact> cutWallContacts(const SurfaceBvh& bvh, const std::vecto
       const std::array<std::uint32_t, 3>& k = t.particles;
       if (p == k[0] || p == k[1] || p == k[2])
         return;
-      const Eigen::Vector3d &a = x[k[0]], &b = x[k[1]], &q = x[k[2]], &v = x[p];
-      const Eigen::Vector3d n = (b - a).cross(q - a);
-      const double area2 = n.squaredNorm();
-      if (!(area2 > 0.0))
-        return;
-      const double side = n.dot(v - a) / std::sqrt(area2);
-      const double u = (b - v).cross(q - v).dot(n) / area2, w = (q - v).cross(a - v).dot(n) / area2;
-      if (std::abs(side) <= reachMm && std::min({u, w, 1.0 - u - w}) >= -1.0)
+      Eigen::Vector3d normal, bary;
+      double side = 0;
+      if (project(x[p], k, x, normal, side, bary) && std::abs(side) <= reachMm && bary.minCoeff() >= -1.0)
         contacts.push_back({p, k, side});
     };
     for (std::uint32_t p : ta.particles)
@@ -131,6 +134,8 @@ std::vector<WallContact> cutWallContacts(const SurfaceBvh& bvh, const std::vecto
 void projectWallContacts(const std::vector<WallContact>& contacts, std::vector<Eigen::Vector3d>& x,
                          const std::vector<double>& masses, const std::vector<std::uint8_t>& fixed, double depthMm,
                          int passes, SelfContactResult& result, std::vector<std::uint32_t>* held) {
+  if (contacts.empty())
+    return;
   std::size_t found = 0;
   const double settled = 1e-3 * depthMm; // a pass whose deepest vertex is this close ends them
   // After the first pass, only the contacts whose vertex or corners the last pass moved.

@@ -214,12 +214,15 @@ struct Simulation::Impl {
     }
     // Only the groups an instrument holds: a face pinned over the whole body would cost a
     // pass over its memberships every step.
-    std::vector<std::vector<std::uint32_t>> members(groups.size());
-    for (std::uint32_t p = 0; p < groupOf.size(); ++p)
-      if (groupOf[p] != kNoGroup && groups[groupOf[p]].frame)
-        members[groupOf[p]].push_back(p);
-    for (const auto& ps : members)
-      r.pinForces.push_back(balance(ps));
+    // A particle in two groups belongs to the first (groupOf).
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+      std::vector<std::uint32_t> owned;
+      if (groups[g].frame)
+        for (std::uint32_t p : groups[g].particles)
+          if (groupOf[p] == g)
+            owned.push_back(p);
+      r.pinForces.push_back(balance(owned));
+    }
   }
 
   /// Where the edge @p e (world) is in the tissue's rest coordinates: its tip is mapped back

@@ -33,6 +33,10 @@ engine::ObstaclePose instrumentBoxPose(const Instrument& ins, const Eigen::Vecto
   return pose;
 }
 
+Eigen::Vector3d instrumentBoxHalfExtents(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, double depthMm) {
+  return {0.5 * (hi.x() - lo.x()), 0.5 * (hi.y() - lo.y()), 0.5 * depthMm};
+}
+
 Holding::Holding(const Scenario& sc) : sc_(sc) {
   std::size_t obstacles = 0;
   for (std::size_t i = 0; i < sc.instruments.size(); ++i) {
@@ -70,7 +74,7 @@ void Holding::beforeStep(engine::Simulation& sim, double ta, double tb, RunRepor
       // The particles between the jaws where the tissue is now, each anchored in the jaws'
       // frame at the step's start.
       const engine::ObstaclePose pose = instrumentBoxPose(ins, g.lo, g.hi, ta);
-      const Eigen::Vector3d half(0.5 * (g.hi.x() - g.lo.x()), 0.5 * (g.hi.y() - g.lo.y()), 0.5 * g.depthMm);
+      const Eigen::Vector3d half = instrumentBoxHalfExtents(g.lo, g.hi, g.depthMm);
       engine::PinGroup grasp;
       grasp.name = graspGroup(ins.name);
       const std::vector<Eigen::Vector3d>& x = sim.positions();

@@ -19,6 +19,9 @@ namespace incise::scenarios {
 /// direction and across it, centred on the blade's plane.
 engine::ObstaclePose instrumentBoxPose(const Instrument& ins, const Eigen::Vector2d& lo, const Eigen::Vector2d& hi,
                                        double t);
+/// That box's half extents: half of [lo, hi] along the blade and across it, half @p depthMm
+/// along its normal.
+Eigen::Vector3d instrumentBoxHalfExtents(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, double depthMm);
 
 /// Closes and opens the forceps' jaws as the run reaches their times, and keeps each touching
 /// instrument's force for the report.

@@ -386,14 +386,14 @@ public:
         blades.push_back(ins.trajectory.poseAt(t));
       if (const auto& b = ins.contact) {
         const engine::ObstaclePose pose = instrumentBoxPose(ins, b->lo, b->hi, t);
-        boxes.push_back({pose.centre, pose.axes, {0.5 * (b->hi.x() - b->lo.x()), 0.5 * (b->hi.y() - b->lo.y()), 0.5 * b->thicknessMm}});
+        boxes.push_back({pose.centre, pose.axes, instrumentBoxHalfExtents(b->lo, b->hi, b->thicknessMm)});
       }
       if (const auto& g = ins.grasp) { // the jaws: two thin plates either side of what they hold
         const engine::ObstaclePose pose = instrumentBoxPose(ins, g->lo, g->hi, t);
         const double plate = 0.3;
         for (double side : {-1.0, 1.0})
           boxes.push_back({pose.centre + side * (0.5 * g->depthMm + plate) * pose.axes.col(2), pose.axes,
-                           {0.5 * (g->hi.x() - g->lo.x()), 0.5 * (g->hi.y() - g->lo.y()), plate}});
+                           instrumentBoxHalfExtents(g->lo, g->hi, 2 * plate)});
       }
     }
     const std::vector<Eigen::Vector3d>& x = sim_.positions();
@@ -505,7 +505,7 @@ std::vector<engine::Obstacle> instrumentObstacles(const Scenario& sc, double ta,
       continue;
     const ContactBody& b = *ins.contact;
     engine::Obstacle o;
-    o.halfExtents = Eigen::Vector3d(0.5 * (b.hi.x() - b.lo.x()), 0.5 * (b.hi.y() - b.lo.y()), 0.5 * b.thicknessMm);
+    o.halfExtents = instrumentBoxHalfExtents(b.lo, b.hi, b.thicknessMm);
     o.friction = b.friction;
     o.start = instrumentBoxPose(ins, b.lo, b.hi, ta);
     o.end = instrumentBoxPose(ins, b.lo, b.hi, tb);
